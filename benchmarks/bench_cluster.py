@@ -1,17 +1,74 @@
 """The emulator cluster on the default scenario: real-time factor, sync efficiency,
-where the CPU goes per process, start-up to the first SPI frame."""
+where the CPU goes per process, start-up to the first SPI frame; beside it the two
+floors that bound it on this machine: the lockstep exchange alone (no firmware, no
+physics) and all the nodes' code run in one process (no exchange)."""
 
 from __future__ import annotations
 
 import json
 import os
 import statistics
+import socket
 import subprocess
 import sys
 import tempfile
+import time
+
+from mrowa.bus import nodelink
+from mrowa.cluster import inprocess
+from mrowa.cluster.options import RunOptions
 
 DURATION_S = "10"
 REPEATS = 3
+FLOOR_QUANTA = 5000
+
+
+def _lockstep_floor(quanta: int = FLOOR_QUANTA) -> float:
+    """Wall µs per quantum of the cluster's exchange with nothing else to do: a world
+    loop and six leg processes trading real ADVANCE_LEG / DONE_LEG messages over
+    SOCK_SEQPACKET pairs, as the cluster does every quantum, but with no firmware and no
+    physics behind them. The least a 1 ms quantum costs here before any work."""
+    pairs = [socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET) for _ in range(6)]
+    children = []
+    for i, (_, theirs) in enumerate(pairs):
+        pid = os.fork()
+        if pid == 0:                                  # a leg with no firmware
+            try:
+                for mine, _ in pairs:
+                    mine.close()
+                while True:
+                    msg = theirs.recv(4096)
+                    if nodelink.message_type(msg) == nodelink.SHUTDOWN:
+                        break
+                    nodelink.unpack_advance_leg_fast(msg)
+                    theirs.send(nodelink.pack_done_leg_fast((0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0, (), b""))
+            finally:
+                os._exit(0)
+        children.append(pid)
+    q = (0.1, 0.2, 0.3)
+    t0 = time.perf_counter()
+    for k in range(1, quanta + 1):
+        for mine, _ in pairs:
+            mine.send(nodelink.pack_advance_leg_fast(k * 1_000_000, q, q, False, ()))
+        for mine, _ in pairs:
+            nodelink.unpack_done_leg_fast(mine.recv(4096))
+    dt = time.perf_counter() - t0
+    for mine, theirs in pairs:
+        mine.send(nodelink.pack_shutdown())
+        mine.close()
+        theirs.close()
+    for pid in children:
+        os.waitpid(pid, 0)
+    return dt / quanta * 1e6
+
+
+def _in_process_rtf() -> float:
+    """All eight nodes' code and the world in one process (cluster/inprocess.py, the
+    same run bit for bit): simulated s per wall s with no exchange at all."""
+    opts = RunOptions(duration_s=float(DURATION_S))
+    t0 = time.perf_counter()
+    inprocess.run(opts)
+    return float(DURATION_S) / (time.perf_counter() - t0)
 
 
 def _run(extra: list[str]) -> dict:
@@ -31,9 +88,18 @@ def run() -> list[tuple]:
             f.write("[cluster]\nquantum_us = 2000\n")
         configs = [("quantum 1 ms (default)", []), ("quantum 2 ms", [two])]
         results = {name: [] for name, _ in configs}
-        for _ in range(REPEATS):              # interleaved, so both see the same load
+        floors, twins = [], []
+        for _ in range(REPEATS):              # interleaved, so all see the same load
             for name, extra in configs:
                 results[name].append(_run(extra))
+            floors.append(_lockstep_floor())
+            twins.append(_in_process_rtf())
+    floor = statistics.median(floors)
+    rows.append(("lockstep floor: exchange alone, 1 ms quanta", floor, "µs/quantum",
+                 f"world + 6 legs, no work; median of {REPEATS}"))
+    rows.append(("  RTF ceiling it implies", 1000.0 / floor, "×", "before any firmware or physics"))
+    rows.append(("in-process twin: all the code, no exchange", statistics.median(twins), "×",
+                 "RTF on one core, incl. start-up"))
     for name, rs in results.items():
         med = lambda k: statistics.median(r[k] for r in rs)   # noqa: E731
         rows.append((f"{name}: loop RTF (start-up excluded)", med("loop_rtf"), "×",
