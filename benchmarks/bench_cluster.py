@@ -17,6 +17,7 @@ import time
 from mrowa.bus import nodelink
 from mrowa.cluster import inprocess
 from mrowa.cluster.options import RunOptions
+from mrowa.cluster.world_node import PHASES
 
 DURATION_S = "10"
 REPEATS = 3
@@ -108,6 +109,9 @@ def run() -> list[tuple]:
         rows.append((f"{name}: sync efficiency", med("sync_efficiency"), "",
                      f"RTF ÷ ({cores} cores × sim s ÷ Σ CPU s)"))
         rows.append((f"{name}: start-up to first SPI frame", med("startup_s"), "s", "wall"))
+        for phase in PHASES:
+            rows.append((f"{name}: world's quantum: {phase}",
+                         statistics.median(r["world_phase_us"][phase] for r in rs), "µs", "wall, mean"))
         per = {}
         for r in rs:
             for n in r["nodes"]:

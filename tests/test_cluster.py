@@ -67,6 +67,12 @@ def test_summary_fields_and_ledger_invariant(short_walk):
                                              "corrupted_rejected", "corrupted_accepted"))
     assert t["clean_rejected"] == 0 and t["corrupted_accepted"] == 0
     assert r["falls"] == 0
+    # where the world's quantum went: every phase measured, together no more than the
+    # loop's wall time per quantum
+    phases = r["world_phase_us"]
+    assert set(phases) == {"advance", "master", "host", "legs", "physics", "bus", "books"}
+    assert all(v >= 0 for v in phases.values()) and phases["physics"] > 0
+    assert sum(phases.values()) <= r["world_wall_s"] / (r["sim_s"] / 1e-3) * 1e6   # 1 ms quanta
 
 
 @pytest.mark.slow

@@ -33,6 +33,9 @@ HOLD_AFTER_HALT_NS = 500_000_000
 SETTLE_AFTER_DONE_NS = 1_000_000_000
 PROGRESS_EVERY_NS = 100_000_000
 FALL_TILT_DEG = 45.0
+# where the world's wall time goes in a quantum (docs/cluster.md "Performance"); read
+# from the wall clock, so it is reported beside the run and never feeds into it
+PHASES = ("advance", "master", "host", "legs", "physics", "bus", "books")
 
 
 class Deferred:
@@ -176,10 +179,14 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
     sample_every = sc.master.gait_tick_ns
     next_sample = 0
     reported_dead: set[int] = set()
+    clock = time.perf_counter
+    spent = dict.fromkeys(PHASES, 0.0)
+    quanta = 0
 
     try:
         while t < end_ns:
             t_end = t + quantum
+            c0 = clock()
             # 1. ADVANCE to every node (the master only when it has something to do)
             master_due = master_idle_until < t_end
             if master_due:
@@ -199,6 +206,7 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
                 except OSError:
                     _leg_died(leg, t, wire, torque)
             # 2. DONE from every node
+            c1 = clock()
             transfers = ()
             if master_due:
                 dm = nodelink.unpack_done_master(_recv(master_sock, "master"))
@@ -207,8 +215,10 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
                 master_state, failed_leg, commanded = dm.state, dm.failed_leg, dm.commanded
                 master_idle_until = dm.idle_until_ns
                 transfers = dm.transfers
+            c2 = clock()
             # the UART wire runs every quantum, whether or not the master was advanced
             uart_rx += host.exchange(t_end, dm.uart if master_due else b"")
+            c3 = clock()
             for i, leg in legs.items():
                 if not leg.alive:
                     continue
@@ -245,7 +255,9 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
                 end_ns = min(end_ns, t_end + SETTLE_AFTER_DONE_NS)
             # 3. physics over the quantum, then the boundary's SPI transfers (none at
             # the run's last boundary: nobody would be advanced to receive them)
+            c4 = clock()
             q, qd, contact = world.step_arrays(torque)
+            c5 = clock()
             t_x = t_end
             if t_end >= end_ns:
                 transfers = ()
@@ -258,6 +270,7 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
                 master_inbox.append((r.t_ns, cs, r.miso))
                 t_x = r.end_ns + FRAME_GAP_NS
             t = t_end
+            c6 = clock()
             # ground truth, once per gait tick
             if t >= next_sample:
                 next_sample += sample_every
@@ -269,6 +282,15 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
                 lag = t / 1e9 - (time.monotonic() - wall0)
                 if lag > 0:
                     time.sleep(lag)
+            c7 = clock()
+            spent["advance"] += c1 - c0
+            spent["master"] += c2 - c1
+            spent["host"] += c3 - c2
+            spent["legs"] += c4 - c3
+            spent["physics"] += c5 - c4
+            spent["bus"] += c6 - c5
+            spent["books"] += c7 - c6
+            quanta += 1
             if watch_parent and t % PROGRESS_EVERY_NS == 0 and os.getppid() == 1:
                 # the launcher is gone (killed outright): do not linger
                 problems.append("the launcher went away")
@@ -300,6 +322,7 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
     host_result = host.finish(opts.out_dir)
     result["files"].update(host_result.pop("files", {}))
     result.update(host_result)
+    result["world_phase_us"] = {k: v / quanta * 1e6 if quanta else 0.0 for k, v in spent.items()}
     return result
 
 

@@ -150,6 +150,11 @@ def print_summary(r: dict) -> None:
     print(f"simulated {r['sim_s']:.3f} s in {r['wall_s']:.2f} s wall: real-time factor {r['rtf']:.2f} "
           f"(lockstep loop {r['loop_rtf']:.2f}, start-up to the first SPI frame {r['startup_s'] or 0:.2f} s, "
           f"sync efficiency {r['sync_efficiency'] or 0:.2f})")
+    phases = r.get("world_phase_us")
+    if phases:
+        from mrowa.cluster.world_node import PHASES
+        print("the world's quantum, mean wall µs: "
+              + ", ".join(f"{k} {phases[k]:.0f}" for k in PHASES if k in phases))
     print(f"walked {r['distance_m'] * 1000:.1f} mm (commanded {r['commanded_distance_m'] * 1000:.1f} mm), "
           f"heading {r['heading_deg']:.1f}° (commanded {r['commanded_heading_deg']:.1f}°)")
     print(f"falls {r['falls']}   minimum static stability margin {r['min_stability_margin_mm']:.1f} mm")
