@@ -137,6 +137,9 @@ class LegMove:
     target_mm: tuple[float, float, float]
     t_start_ns: int
     t_end_ns: int
+    # the legs whose touchdown this move waits for (a lift waits for the lowering tripod
+    # to stand: the master holds the plan until their foot switches close)
+    after_touchdown: tuple[int, ...] = ()
 
     @property
     def on_ground(self) -> bool:
@@ -272,15 +275,19 @@ class TripodGait:
                 k = k_odd if tripod == 0 else k_even
                 target = pos(k)[i][ph]
                 t0, t1 = t, t + dur
+                wait: tuple[int, ...] = ()
                 if table_stage in (0, 2):
                     # the lowering tripod lands in the first 40 %, all six feet stand
-                    # for the middle 20 %, the lifting tripod leaves in the last 40 %
+                    # for the middle 20 %, the lifting tripod leaves in the last 40 %,
+                    # once the lowering one stands
                     lowering = ph in ON_GROUND and phases[i] not in ON_GROUND
                     t0, t1 = (t, t + dur * 2 // 5) if lowering else (t + dur * 3 // 5, t + dur)
+                    if ph not in ON_GROUND:         # a lift: after the other tripod's touchdown
+                        wait = tuple(g.leg for g in self.legs if tripod_of(g.leg) != tripod)
                 if pusher is not None and tripod == pusher:
                     before.append(leg_to_robot(leg, current[i]))
                     after.append(leg_to_robot(leg, target))
-                moves.append(LegMove(leg.leg, ph, tuple(float(v) for v in target), t0, t1))
+                moves.append(LegMove(leg.leg, ph, tuple(float(v) for v in target), t0, t1, wait))
                 current[i] = target.copy()
                 phases[i] = ph
             if pushed is not None and pushed <= n:

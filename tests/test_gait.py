@@ -91,6 +91,20 @@ def test_turn_of_alpha_per_step_accumulates_to_n_alpha(n, alpha_deg):
     assert -heading == pytest.approx(n * a, rel=0.01)   # within 1 % for |α| ≤ 5°
 
 
+def test_a_lift_waits_for_the_touchdown_of_the_tripod_it_hands_over_to():
+    stages = walk([gait.Step(gait.StepParams(0.0, 30.0))] * 4)
+    lifts = 0
+    for st in stages:
+        for mv in st.moves:
+            if st.table_stage in (0, 2) and not mv.on_ground:     # the lifting tripod
+                lifts += 1
+                other = gait.EVEN_LEGS if gait.tripod_of(mv.leg) == 0 else gait.ODD_LEGS
+                assert mv.after_touchdown == other
+            else:
+                assert mv.after_touchdown == ()
+    assert lifts == 3 * sum(st.table_stage in (0, 2) for st in stages)
+
+
 def test_three_feet_on_the_ground_at_every_stage_and_in_between():
     steps = [gait.Step(gait.StepParams(10.0, 25.0, math.radians(4)))] * 5
     stages = walk(steps)

@@ -86,6 +86,24 @@ def test_halt_freezes_every_target():
     assert p.halted and p.idle
 
 
+def test_delay_holds_the_plan_from_a_time_on_and_keeps_what_came_before():
+    p = planner(walk.Command(0, walk.WALK, distance_mm=300.0))
+    p.update(0)
+    q = planner(walk.Command(0, walk.WALK, distance_mm=300.0))
+    q.update(0)
+    t, d = 1_300_000_000, 60_000_000
+    held = [p.segment(i, t) for i in range(1, 7)]
+    busy = p.busy_until_ns
+    p.delay(t, d)
+    assert p.busy_until_ns == busy + d
+    for i in range(1, 7):
+        for u in range(0, t, 10_000_000):            # the past and the near future: the same
+            assert np.array_equal(p.target(i, u)[0], q.target(i, u)[0])
+        for u in range(t, busy, 10_000_000):         # from t on: the same path, d later
+            assert np.allclose(p.target(i, u + d)[0], q.target(i, u)[0])
+        assert any(s is held[i - 1] for s in p.segments[i - 1])    # moved in place
+
+
 def test_pose_command_moves_the_standing_feet_per_eq_10():
     pose = gait.BodyPose(0.0, math.radians(5), 10.0)
     p = planner(walk.Command(0, walk.POSE, pose=pose))

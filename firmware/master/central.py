@@ -39,6 +39,8 @@ class MasterSettings:
     # soft one (14 mm against 3.8 mm map error on the default course).
     turn_kp: float = 12.0
     turn_kd: float = 3.0
+    # a lift waits at most this long for the lowering tripod to stand (gait.LegMove)
+    max_touchdown_wait_ns: int = 300_000_000
 
 
 class CentralUnit:
@@ -60,6 +62,8 @@ class CentralUnit:
         # the gains each leg has confirmed (by accepting a SET_GAINS), and last sent
         self._gains = {leg: (settings.kp, settings.kd) for leg in LEGS}
         self._gains_sent = dict(self._gains)
+        self.held_ns = 0                 # how long the plan has waited for touchdowns in all
+        self._waited_ns = 0              # how long the lift about to start has waited
 
     def _startup(self, leg: int):
         """Until a leg reports its torque on, it gets the start-up commands instead of
@@ -111,6 +115,27 @@ class CentralUnit:
         self.halt_t_ns = self.next_tick_ns
         self.planner.halt(self.next_tick_ns)
 
+    def _hold_for_touchdown(self, t_target: int) -> bool:
+        """The moves that wait for other legs' touchdown (a tripod's lift) and would
+        start in this tick's target: while those legs do not stand, hold the whole plan
+        one tick, at most max_touchdown_wait_ns in all. Only moves not yet begun are
+        held, so the targets already sent stay on the path."""
+        tick = self.settings.gait_tick_ns
+        waiting = False
+        for leg in LEGS:
+            seg = self.planner.segment(leg, t_target)
+            if seg.after_touchdown and t_target - tick < seg.t0 <= t_target:
+                if not all(self.footholds.stands(j) for j in seg.after_touchdown):
+                    waiting = True
+                    break
+        if not waiting or self._waited_ns >= self.settings.max_touchdown_wait_ns:
+            self._waited_ns = 0
+            return False
+        self.planner.delay(seg.t0, tick)
+        self._waited_ns += tick
+        self.held_ns += tick
+        return True
+
     def advance(self, t_start_ns: int, t_end_ns: int) -> list[tuple[int, bytes]]:
         """Run the gait ticks that fall in [t_start, t_end); return the transfers the
         QSPI clocks at t_end."""
@@ -129,7 +154,9 @@ class CentralUnit:
         # the stream of targets gives each segment its end velocity (P5.3.1)
         ahead_ns = 2 * self.settings.gait_tick_ns
         move_ms = ahead_ns // 1_000_000
-        self.footholds.tick()
+        held = self.state != HALTED and self._hold_for_touchdown(t_ns + ahead_ns)
+        if not held:
+            self.footholds.tick()
         turning = self.planner.active is not None and self.planner.active.kind == walk.TURN
         gains = ((self.settings.turn_kp, self.settings.turn_kd) if turning
                  else (self.settings.kp, self.settings.kd))
@@ -144,7 +171,8 @@ class CentralUnit:
                 seg = self.planner.segment(leg, t_target)
                 p, _phase = self.planner.target(leg, t_target)
                 if self.state != HALTED:
-                    p = self.footholds.adjust(leg, p, seg, self.planner.progress(seg, t_target))
+                    p = self.footholds.adjust(leg, p, seg, self.planner.progress(seg, t_target),
+                                              t_target)
                 cmd = C.FootTarget(float(p[0]), float(p[1]), float(p[2]), move_ms)
             self.qspi.push(leg - 1, self.links[leg].request(cmd))
         self.planner.prune(t_ns)

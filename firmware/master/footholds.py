@@ -25,11 +25,16 @@ class Footholds:
                                                  # (0: the default course only steps up)
     body_rate_mm: float = 0.5                    # body lift change per gait tick, at most
     deadband_mm: float = 4.0                     # a foothold this close to the last is the same
+    reach_mm_per_s: float = 50.0                 # a foot still not down when its lowering ends
+    reach_max_mm: float = 12.0                   # reaches on, this fast and this far
     offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(6))
     body_lift_mm: float = 0.0
     _searching: list = field(default_factory=lambda: [False] * 6)
     _left_ground: list = field(default_factory=lambda: [False] * 6)
     _lowering: list = field(default_factory=lambda: [None] * 6)   # the segment being lowered on
+    _contact: list = field(default_factory=lambda: [False] * 6)   # the switch, as last reported
+    _switch_seen: list = field(default_factory=lambda: [False] * 6)   # it has ever closed
+    _reach: np.ndarray = field(default_factory=lambda: np.zeros(6))   # how far it reached on
     touchdowns: list = field(default_factory=list)               # (leg, z in O_i) as they happen
 
     def on_status(self, leg: int, status: C.Status) -> None:
@@ -37,6 +42,8 @@ class Footholds:
         measured when it was prepared."""
         i = leg - 1
         contact = bool(status.flags & C.Flag.FOOT_CONTACT)
+        self._contact[i] = contact
+        self._switch_seen[i] |= contact
         if not contact:
             self._left_ground[i] = True
             return
@@ -54,22 +61,35 @@ class Footholds:
         self._left_ground[i] = False
         self.touchdowns.append((leg, z))
 
-    def adjust(self, leg: int, p_plan: np.ndarray, seg, u: float) -> np.ndarray:
+    def stands(self, leg: int) -> bool:
+        """The leg's foot is down: its switch closed, and not still looking for the
+        ground of a lowering. A leg whose switch has never closed (on a test stand, a
+        bench without feet) is not waited for."""
+        i = leg - 1
+        return not self._switch_seen[i] or (self._contact[i] and not self._searching[i])
+
+    def adjust(self, leg: int, p_plan: np.ndarray, seg, u: float, t_ns: int | None = None) -> np.ndarray:
         """The target to send instead of the plan's `p_plan` (seg: the plan's segment
-        now, u its progress 0..1)."""
+        at t_ns, u its progress 0..1)."""
         i = leg - 1
         if seg.lowering:
             if self._lowering[i] is not seg:         # a new lowering: look for the ground
                 self._lowering[i] = seg
                 self._searching[i] = True
+                self._reach[i] = 0.0
         elif self._lowering[i] is not None and seg.phase in (2, 3, 4):
             if self._searching[i]:                   # came down without touching: stand low
-                self.offset_mm[i] -= self.search_mm
+                self.offset_mm[i] -= self.search_mm + self._reach[i]
                 self._searching[i] = False
             self._lowering[i] = None
+            self._reach[i] = 0.0
         z = p_plan[2] + self.offset_mm[i] - self.body_lift_mm
         if seg.lowering and self._searching[i]:
-            z -= self.search_mm * u
+            if t_ns is not None and t_ns > seg.t1:
+                # the lowering is over and the foot has not found the ground: it keeps
+                # reaching down (the lift of the other tripod waits for it: central.py)
+                self._reach[i] = min(self.reach_max_mm, (t_ns - seg.t1) * 1e-9 * self.reach_mm_per_s)
+            z -= self.search_mm * u + self._reach[i]
         target = np.array([p_plan[0], p_plan[1], z])
         return self._reachable(i, target, p_plan)
 

@@ -100,6 +100,7 @@ class _Segment:
     b: np.ndarray
     phase: int                 # the phase it moves to
     from_phase: int = gait.STAND_PHASE
+    after_touchdown: tuple[int, ...] = ()   # legs that must stand before it starts (gait.LegMove)
 
     @property
     def lowering(self) -> bool:
@@ -151,7 +152,7 @@ class WalkPlanner:
                 a = self.segments[i][-1].b
                 b = np.asarray(mv.target_mm, dtype=float)
                 self.segments[i].append(_Segment(t0 + mv.t_start_ns, t0 + mv.t_end_ns, a, b, mv.phase,
-                                                 self.segments[i][-1].phase))
+                                                 self.segments[i][-1].phase, mv.after_touchdown))
         self.busy_until_ns = t0 + stages[-1].t_end_ns
 
     def _start(self, cmd: Command, t0: int) -> None:
@@ -194,6 +195,18 @@ class WalkPlanner:
         self.active = None
         self.halted = True
         self.log.append((t_ns, "halt"))
+
+    def delay(self, from_ns: int, by_ns: int) -> None:
+        """Hold the plan: every segment that starts at or after `from_ns` starts `by_ns`
+        later, and so does everything after it (a lift waiting for a touchdown). The
+        segments are moved in place, so whoever holds one (the footholds) keeps it."""
+        for segs in self.segments:
+            for s in segs:
+                if s.t0 >= from_ns:
+                    s.t0 += by_ns
+                    s.t1 += by_ns
+        if self.busy_until_ns >= from_ns:
+            self.busy_until_ns += by_ns
 
     # -- targets ------------------------------------------------------------------
     def segment(self, leg: int, t_ns: int) -> _Segment:
