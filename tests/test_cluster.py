@@ -89,9 +89,15 @@ def test_turn_90_degrees_within_10(tmp_path):
     assert abs(r["heading_deg"] - 90.0) <= 10.0, r
 
 
+@pytest.fixture(scope="module")
+def default_course(tmp_path_factory):
+    out = tmp_path_factory.mktemp("course")
+    return (*mrowa_run("--out", str(out)), out)
+
+
 @pytest.mark.slow
-def test_default_scenario_climbs_the_step_and_the_ramp(tmp_path):
-    code, r, err = mrowa_run("--out", str(tmp_path))
+def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
+    code, r, err, tmp_path = default_course
     assert code == 0, err
     assert r["falls"] == 0
     gt = __import__("numpy").load(tmp_path / "ground_truth.npz")
@@ -100,6 +106,15 @@ def test_default_scenario_climbs_the_step_and_the_ramp(tmp_path):
     assert body[-1, 2] - body[0, 2] > 100.0  # and up on the plateau
     for f in ("path.png", "joints_leg1.png", "gait_timing.png", "frames.jsonl"):
         assert (tmp_path / f).stat().st_size > 0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 5 open: the margin still dips below 0 at tripod "
+                   "changes on the step and the ramp (docs/cluster.md)")
+def test_default_scenario_stability_margin_never_below_zero(default_course):
+    code, r, err, _out = default_course
+    assert code == 0, err
+    assert r["min_stability_margin_mm"] >= 0.0, r["min_stability_margin_mm"]
 
 
 def test_crc_none_lets_corrupted_targets_reach_the_joints_default_crc_does_not(short_walk):
