@@ -177,7 +177,7 @@ def test_ctrl_c_shuts_everything_down_cleanly(short_walk, tmp_path):
     assert len(kids) == 8
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=30)
-    assert p.returncode == 130
+    assert p.returncode == 130, (p.returncode, out[-1500:], err[-1500:])
     for k in kids:
         assert not Path(f"/proc/{k}").exists() or b"zombie" in Path(f"/proc/{k}/status").read_bytes().lower()
     assert not list(Path("/tmp").glob("mrowa-run-*/world.sock"))
