@@ -168,10 +168,22 @@ def test_kill_9_of_a_leg_halts_the_robot_and_exits_1_naming_the_node(short_walk,
     assert _children_of(p.pid) == []
 
 
+def _popen_as_from_a_terminal(args, **kw):
+    """Start `args` with SIGINT at its default, as a shell at a terminal starts a command.
+    A test run from a background job inherits SIGINT ignored, a process keeps an ignored
+    SIGINT across exec, and Python then never raises KeyboardInterrupt: the run would
+    carry on to its end (the cause of this test's earlier flakes, exit 0 under load)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(args, **kw)        # a handler is reset to SIG_DFL by exec
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def test_ctrl_c_shuts_everything_down_cleanly(short_walk, tmp_path):
     sc = scenario(tmp_path, "long", 60.0, "[[commands]]\nat_s = 0.2\nwalk_mm = 900.0\n")
-    p = subprocess.Popen([sys.executable, "-m", "mrowa", "run", sc, "--no-progress"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = _popen_as_from_a_terminal([sys.executable, "-m", "mrowa", "run", sc, "--no-progress"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(4.0)
     kids = _children_of(p.pid)
     assert len(kids) == 8
