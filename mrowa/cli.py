@@ -11,7 +11,7 @@ import importlib
 import sys
 
 from mrowa import __version__
-from mrowa.errors import CheckFailed, InputError
+from mrowa.errors import CheckFailed, InputError, Terminated
 
 # Each module has register(subparsers); the parser it adds sets `func(args) -> int`.
 COMMAND_MODULES = (
@@ -58,6 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"mrowa {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Terminated as e:
+        print(f"mrowa {args.command}: terminated by signal {e.signum}", file=sys.stderr)
+        return 128 + e.signum
     except BrokenPipeError:
         return 0
 

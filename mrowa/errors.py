@@ -10,3 +10,12 @@ class InputError(ValueError):
 
 class CheckFailed(RuntimeError):
     """A check the command was asked to make did not hold. Exit code 1."""
+
+
+class Terminated(BaseException):
+    """The process was asked to stop (SIGTERM, SIGHUP): unwound like Ctrl-C, so what
+    it started is stopped and cleaned up. Exit code 128 + the signal's number."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum

@@ -180,16 +180,19 @@ def _popen_as_from_a_terminal(args, **kw):
         signal.signal(signal.SIGINT, old)
 
 
-def test_ctrl_c_shuts_everything_down_cleanly(short_walk, tmp_path):
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
+                         ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_shuts_everything_down_cleanly(short_walk, tmp_path, sig, code):
     sc = scenario(tmp_path, "long", 60.0, "[[commands]]\nat_s = 0.2\nwalk_mm = 900.0\n")
     p = _popen_as_from_a_terminal([sys.executable, "-m", "mrowa", "run", sc, "--no-progress"],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(4.0)
     kids = _children_of(p.pid)
     assert len(kids) == 8
-    p.send_signal(signal.SIGINT)
+    p.send_signal(sig)
     out, err = p.communicate(timeout=30)
-    assert p.returncode == 130, (p.returncode, out[-1500:], err[-1500:])
+    assert p.returncode == code, (p.returncode, out[-1500:], err[-1500:])
+    assert "Traceback" not in err and "Exception ignored" not in err, err[-1500:]
     for k in kids:
         assert not Path(f"/proc/{k}").exists() or b"zombie" in Path(f"/proc/{k}/status").read_bytes().lower()
     assert not list(Path("/tmp").glob("mrowa-run-*/world.sock"))

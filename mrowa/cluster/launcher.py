@@ -16,12 +16,13 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from mrowa.cluster.options import RunOptions
-from mrowa.errors import CheckFailed
+from mrowa.errors import CheckFailed, Terminated
 
 NODE_NAMES = ["world", "master"] + [f"leg {i}" for i in range(1, 7)]
 
@@ -85,9 +86,32 @@ def _python() -> list[str]:
     return [sys.executable, "-m"]
 
 
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+def _raise_terminated(signum, _frame):
+    raise Terminated(signum)
+
+
 def launch(opts: RunOptions, progress: bool = True, on_start=None) -> RunOutcome:
-    """Run the cluster to its end. `on_start(procs)` (tests) sees the node processes."""
+    """Run the cluster to its end. `on_start(procs)` (tests) sees the node processes.
+    SIGTERM and SIGHUP unwind the run as Ctrl-C does (everything stopped, the run's
+    directory and socket removed); an inherited ignored SIGHUP (nohup) stays ignored."""
     opts.scenario()                                # bad input fails here, before any process
+    if threading.current_thread() is not threading.main_thread():
+        return _launch(opts, progress, on_start)
+    previous = {}
+    for sig in STOP_SIGNALS:
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            previous[sig] = signal.signal(sig, _raise_terminated)
+    try:
+        return _launch(opts, progress, on_start)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _launch(opts: RunOptions, progress: bool, on_start) -> RunOutcome:
     rundir = Path(tempfile.mkdtemp(prefix="mrowa-run-"))
     sock_path = str(rundir / "world.sock")
     config = rundir / "run.json"

@@ -3,9 +3,9 @@ ADVANCE with DONE until SHUTDOWN (or until the world goes away)."""
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
-import sys
 from typing import Callable
 
 from mrowa.bus import nodelink
@@ -26,7 +26,9 @@ def serve(path: str, hello: nodelink.Hello, on_welcome: Callable[[int, int], Non
     """Run one node: returns the process exit code."""
     # The launcher owns Ctrl-C; a node ends when the world says so or disappears.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    # SIGTERM (the launcher's cleanup) ends a node at once, even in the middle of its
+    # own exit: it holds no files, and the kernel closes its socket
+    signal.signal(signal.SIGTERM, lambda *_: os._exit(0))
     sock = connect(path)
     try:
         sock.send(nodelink.pack_hello(hello))

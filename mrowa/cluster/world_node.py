@@ -393,6 +393,11 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"world: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the launcher is gone (its end of our stdout closed); lockstep's `finally` has
+        # told the nodes to shut down. Quiet the interpreter's last flush of stdout.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     Path(args.result).write_text(json.dumps(result, sort_keys=True))
     return 0
 
