@@ -90,6 +90,8 @@ STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
 def _raise_terminated(signum, _frame):
+    for sig in STOP_SIGNALS:            # one is enough: let the clean-up run to its end
+        signal.signal(sig, signal.SIG_IGN)
     raise Terminated(signum)
 
 
