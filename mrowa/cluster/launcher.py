@@ -58,18 +58,24 @@ class Progress:
         self.enabled = enabled
         self.tty = sys.stderr.isatty()
         self.last_decile = -1
-        self.t0 = time.monotonic()
+        self.first = None           # (wall, t_ns) of the first report: the pace is measured
+                                    # from there, the start-up left out
 
     def update(self, t_ns: int, total_ns: int) -> None:
         if not self.enabled or total_ns <= 0:
             return
         frac = min(1.0, t_ns / total_ns)
-        wall = time.monotonic() - self.t0
-        rtf = (t_ns / 1e9) / wall if wall > 0 else 0.0
-        eta = (total_ns - t_ns) / 1e9 / rtf if rtf > 0 else float("inf")
+        now = time.monotonic()
+        if self.first is None:
+            self.first = (now, t_ns)
+        wall, sim_ns = now - self.first[0], t_ns - self.first[1]
+        if wall > 0 and sim_ns > 0:
+            rtf = sim_ns / 1e9 / wall
+            pace = f"RTF {rtf:5.1f}  ETA {(total_ns - t_ns) / 1e9 / rtf:5.1f} s"
+        else:
+            pace = "RTF    --  ETA    --  "
         bar = "#" * int(frac * 30)
-        line = (f"[{bar:<30}] {t_ns / 1e9:6.2f}/{total_ns / 1e9:.2f} s simulated  "
-                f"RTF {rtf:5.1f}  ETA {eta:5.1f} s")
+        line = f"[{bar:<30}] {t_ns / 1e9:6.2f}/{total_ns / 1e9:.2f} s simulated  {pace}"
         if self.tty:
             sys.stderr.write("\r" + line)
             sys.stderr.flush()
