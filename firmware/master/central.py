@@ -62,7 +62,6 @@ class CentralUnit:
         # the gains each leg has confirmed (by accepting a SET_GAINS), and last sent
         self._gains = {leg: (settings.kp, settings.kd) for leg in LEGS}
         self._gains_sent = dict(self._gains)
-        self.held_ns = 0                 # how long the plan has waited for touchdowns in all
         self._waited_ns = 0              # how long the lift about to start has waited
 
     def _startup(self, leg: int):
@@ -133,7 +132,6 @@ class CentralUnit:
             return False
         self.planner.delay(seg.t0, tick)
         self._waited_ns += tick
-        self.held_ns += tick
         return True
 
     def advance(self, t_start_ns: int, t_end_ns: int) -> list[tuple[int, bytes]]:
