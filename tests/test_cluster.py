@@ -67,6 +67,10 @@ def test_summary_fields_and_ledger_invariant(short_walk):
                                              "corrupted_rejected", "corrupted_accepted"))
     assert t["clean_rejected"] == 0 and t["corrupted_accepted"] == 0
     assert r["falls"] == 0
+    # the margin is sampled once per gait tick (50 Hz over the 4 s scenario)
+    assert r["stability_ticks"] == pytest.approx(r["sim_s"] * 50, abs=1)
+    assert r["stability_ticks_below_zero"] == 0 and r["min_stability_margin_mm"] >= 0.0
+    assert abs(r["body_rise_mm"]) < 5.0                  # flat ground
     # where the world's quantum went: every phase measured, together no more than the
     # loop's wall time per quantum
     phases = r["world_phase_us"]
@@ -83,7 +87,7 @@ def test_flat_walk_distance_within_10_percent(tmp_path):
     assert r["commanded_distance_m"] == pytest.approx(0.6)
     assert abs(r["distance_m"] - 0.6) <= 0.06, r
     assert r["falls"] == 0
-    assert r["min_stability_margin_mm"] >= 0.0
+    assert r["min_stability_margin_mm"] >= 0.0 and r["stability_ticks_below_zero"] == 0
 
 
 @pytest.mark.slow
@@ -110,6 +114,7 @@ def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
     body = gt["body_position_mm"]
     assert body[-1, 1] > 1800.0            # past the ramp's top (1.2 m + 0.6 m)
     assert body[-1, 2] - body[0, 2] > 100.0  # and up on the plateau
+    assert r["body_rise_mm"] == pytest.approx(body[-1, 2] - body[0, 2])
     for f in ("path.png", "joints_leg1.png", "gait_timing.png", "frames.jsonl"):
         assert (tmp_path / f).stat().st_size > 0
 
@@ -120,6 +125,7 @@ def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
 def test_default_scenario_stability_margin_never_below_zero(default_course):
     code, r, err, _out = default_course
     assert code == 0, err
+    assert r["stability_ticks_below_zero"] == 0, (r["stability_ticks_below_zero"], r["stability_ticks"])
     assert r["min_stability_margin_mm"] >= 0.0, r["min_stability_margin_mm"]
 
 

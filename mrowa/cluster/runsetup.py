@@ -128,6 +128,10 @@ class RunSetup:
             "commanded_heading_deg": math.degrees(cth),
             "falls": stats.falls,
             "min_stability_margin_mm": stats.min_margin_mm if math.isfinite(stats.min_margin_mm) else None,
+            "stability_ticks": stats.margin_ticks,
+            "stability_ticks_below_zero": stats.margin_ticks_below_zero,
+            "body_rise_mm": (float(last.body_position_mm[2] - stats.samples[0][1].body_position_mm[2])
+                             if stats.samples else 0.0),
             "ledger": ledger_json,
             "corrupted_commands_applied": escaped_mosi,
             "max_foot_error_mm": stats.max_foot_error_mm if n_err else None,

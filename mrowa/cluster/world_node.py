@@ -94,6 +94,8 @@ class Stats:
     yaw_unwrapped: float = 0.0
     last_yaw: float | None = None
     min_margin_mm: float = math.inf
+    margin_ticks: int = 0                # gait ticks sampled ...
+    margin_ticks_below_zero: int = 0     # ... and those with the margin below zero
     falls: int = 0
     fallen: bool = False
     max_foot_error_mm: float = 0.0
@@ -355,6 +357,8 @@ def _sample(world, stats: Stats, legs, q, t_ns: int, setup) -> None:
         stats.yaw_unwrapped += (yaw - stats.last_yaw + math.pi) % (2 * math.pi) - math.pi
     stats.last_yaw = yaw
     stats.min_margin_mm = min(stats.min_margin_mm, gt.stability_margin_mm)
+    stats.margin_ticks += 1
+    stats.margin_ticks_below_zero += gt.stability_margin_mm < 0.0
     tilt = max(abs(math.degrees(gt.body_rpy_rad[0])), abs(math.degrees(gt.body_rpy_rad[1])))
     fallen = gt.body_on_ground or tilt > FALL_TILT_DEG
     if fallen and not stats.fallen:

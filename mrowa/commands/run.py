@@ -157,7 +157,9 @@ def print_summary(r: dict) -> None:
               + ", ".join(f"{k} {phases[k]:.0f}" for k in PHASES if k in phases))
     print(f"walked {r['distance_m'] * 1000:.1f} mm (commanded {r['commanded_distance_m'] * 1000:.1f} mm), "
           f"heading {r['heading_deg']:.1f}° (commanded {r['commanded_heading_deg']:.1f}°)")
-    print(f"falls {r['falls']}   minimum static stability margin {r['min_stability_margin_mm']:.1f} mm")
+    print(f"falls {r['falls']}   minimum static stability margin {r['min_stability_margin_mm']:.1f} mm "
+          f"(below zero at {r['stability_ticks_below_zero']} of {r['stability_ticks']} gait ticks)   "
+          f"body rise {r['body_rise_mm']:.0f} mm")
     if r.get("max_foot_error_mm") is not None:
         print(f"foot tracking: max error {r['max_foot_error_mm']:.1f} mm; corrupted commands "
               f"that reached a joint: {r['corrupted_commands_applied']}")
