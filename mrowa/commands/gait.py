@@ -7,20 +7,10 @@ import math
 
 from mrowa import geometry
 from mrowa.cli import Parser
-from mrowa.commands.common import (add_json, finite_float, format_table, positive_number,
-                                   print_json)
+from mrowa.commands.common import (add_json, finite_float, format_table, non_negative_int,
+                                   positive_number, print_json)
 from mrowa.errors import InputError
 from mrowa.firmware import gait, kinematics
-
-
-def non_negative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {v}")
-    return v
 
 
 positive_ms = positive_number("ms")

@@ -1,0 +1,148 @@
+"""How well the walk holds up: the default course from several start positions and seeds.
+
+    python -m mrowa.tools.course_matrix [--start-mm=-20,-10,0,10,20] [--seeds 1,2]
+                                        [--duration-s S] [--jobs N] [--out FILE] [--json]
+
+One run of the course is one trajectory of a chaotic system: a foot that lands a few
+millimetres nearer the step's edge changes the rest of the walk. A change to the gait or
+the firmware is therefore judged over a matrix of runs. Each start moves the robot along
+the walk (+Y) before it sets off, which moves every foothold relative to the step and the
+ramp; each seed changes the sensor noise and the switch bounce.
+
+Every run is the in-process twin, which gives the eight-process run's digest bit for bit
+(tests/test_cluster.py), so a row is reproduced by `mrowa run` on a scenario holding the
+same `[start] y_mm` and `--seed`. The runs go through the experiments' sweep runner
+(tools/experiments/sweep.py): parallel worker processes, and with --out a JSON-lines file
+that a re-run resumes from.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+from mrowa.commands.common import format_table, non_negative_int, positive_number
+from mrowa.commands.experiment import parse_ints
+from mrowa.errors import InputError
+from mrowa.tools.experiments import sweep
+
+# the default course's plateau is ~126 mm above the start; this much rise means the
+# robot got up the ramp (the slow course test's criterion)
+CLIMBED_MM = 100.0
+MAX_START_MM = 200.0             # the course's flat start is 600 mm long
+
+
+def course_point(params: dict) -> dict:
+    """One run: the default scenario with the start moved by `start_mm` along +Y."""
+    from mrowa.cluster import inprocess
+    from mrowa.cluster.options import RunOptions
+    with tempfile.TemporaryDirectory(prefix="mrowa-course-") as d:
+        path = Path(d) / f"start_{params['start_mm']:+g}mm.toml"
+        path.write_text(f"[start]\ny_mm = {float(params['start_mm'])!r}\n")
+        r = inprocess.run(RunOptions(scenario_path=str(path), seed=params["seed"],
+                                     duration_s=params.get("duration_s")))
+    return {
+        "sim_s": r["sim_s"],
+        "distance_m": r["distance_m"],
+        "heading_deg": r["heading_deg"],
+        "body_rise_mm": r["body_rise_mm"],
+        "falls": r["falls"],
+        "min_stability_margin_mm": r["min_stability_margin_mm"],
+        "stability_ticks": r["stability_ticks"],
+        "stability_ticks_below_zero": r["stability_ticks_below_zero"],
+        "problems": r["problems"],
+        "digest": r["digest"],
+    }
+
+
+def parse_starts(text: str, arg: str = "--start-mm") -> list[float]:
+    out = []
+    for t in (t.strip() for t in text.split(",")):
+        try:
+            v = float(t)
+        except ValueError:
+            raise InputError(f"{arg}: expected numbers (mm), got {t!r}") from None
+        if not (math.isfinite(v) and abs(v) <= MAX_START_MM):
+            raise InputError(f"{arg}: each offset must be within ±{MAX_START_MM:g} mm, got {t}")
+        out.append(v)
+    if len(set(out)) != len(out):
+        raise InputError(f"{arg}: an offset is listed twice")
+    return out
+
+
+def summarise(records: list[dict]) -> dict:
+    rows = [r["result"] for r in records if r.get("status") == "ok"]
+    margins = [r["min_stability_margin_mm"] for r in rows if r["min_stability_margin_mm"] is not None]
+    return {
+        "runs": len(rows),
+        "climbed": sum(r["body_rise_mm"] > CLIMBED_MM for r in rows),
+        "fell": sum(r["falls"] > 0 for r in rows),
+        "margin_below_zero": sum(r["stability_ticks_below_zero"] > 0 for r in rows),
+        "worst_margin_mm": min(margins) if margins else None,
+        "worst_abs_heading_deg": max((abs(r["heading_deg"]) for r in rows), default=None),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m mrowa.tools.course_matrix",
+                                description="the default course from several starts and seeds")
+    p.add_argument("--start-mm", default="-20,-10,0,10,20",
+                   help="start offsets along the walk, mm (default -20,-10,0,10,20; a list "
+                        "that begins with a minus needs the = form: --start-mm=-20,0)")
+    p.add_argument("--seeds", default="1", help="run seeds, e.g. 1-3 or 1,4,9 (default 1)")
+    p.add_argument("--duration-s", type=positive_number("s"), default=None,
+                   help="simulated seconds per run (default: the scenario's)")
+    p.add_argument("--jobs", type=non_negative_int, default=0, help="worker processes (0: one per CPU)")
+    p.add_argument("--out", default=None, help="JSON-lines results file (resumable)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    args = p.parse_args(argv)
+    try:
+        points = sweep.grid(start_mm=parse_starts(args.start_mm), seed=parse_ints(args.seeds, "--seeds"))
+    except InputError as e:
+        print(f"{p.prog}: error: {e}", file=sys.stderr)
+        return 2
+    if args.duration_s is not None:
+        points = [{**pt, "duration_s": args.duration_s} for pt in points]
+    try:
+        rep = sweep.run_sweep(course_point, points, Path(args.out) if args.out else None,
+                              jobs=args.jobs, progress=not args.json and sys.stderr.isatty(),
+                              desc="course")
+    except OSError as e:                 # the results file: a directory, no permission
+        print(f"{p.prog}: error: --out: {e}", file=sys.stderr)
+        return 2
+    summary = summarise(rep.records)
+    if args.json:
+        print(json.dumps({"runs": [{**r["params"], **r["result"]} for r in rep.records
+                                   if r.get("status") == "ok"],
+                          "failed": [{**r["params"], "error": r["error"]} for r in rep.failed],
+                          "summary": summary}, sort_keys=True))
+    else:
+        rows = []
+        for rec in rep.records:
+            if rec.get("status") != "ok":
+                continue
+            r = rec["result"]
+            m = r["min_stability_margin_mm"]
+            rows.append([f"{rec['params']['start_mm']:+g}", rec["params"]["seed"], f"{r['sim_s']:.1f}",
+                         f"{r['distance_m']:.3f}", f"{r['body_rise_mm']:.1f}", f"{r['heading_deg']:+.1f}",
+                         r["falls"], "—" if m is None else f"{m:.1f}",
+                         f"{r['stability_ticks_below_zero']}/{r['stability_ticks']}", r["digest"][:8]])
+        print(format_table(["start mm", "seed", "sim s", "walked m", "rise mm", "heading °", "falls",
+                            "min margin mm", "ticks < 0", "digest"], rows))
+        s = summary
+        print(f"{s['runs']} runs: {s['climbed']} got up the ramp (rise > {CLIMBED_MM:.0f} mm), "
+              f"{s['fell']} fell, {s['margin_below_zero']} had the margin below zero"
+              + (f" (worst {s['worst_margin_mm']:.1f} mm)" if s["worst_margin_mm"] is not None else "")
+              + (f"; largest heading drift {s['worst_abs_heading_deg']:.1f}°"
+                 if s["worst_abs_heading_deg"] is not None else ""))
+        for rec in rep.failed:
+            print(f"FAILED {rec['params']}: {rec['error']}", file=sys.stderr)
+    return 1 if rep.failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
