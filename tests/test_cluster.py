@@ -129,6 +129,17 @@ def test_default_scenario_stability_margin_never_below_zero(default_course):
     assert r["min_stability_margin_mm"] >= 0.0, r["min_stability_margin_mm"]
 
 
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 5 open: the course is one trajectory of a chaotic "
+                   "walk; from a start 10 mm back the footholds run away at the ramp's foot and "
+                   "the master stops the walk (docs/cluster.md, tools/course_matrix.py)")
+def test_the_course_is_climbed_from_a_start_10_mm_back():
+    from mrowa.tools.course_matrix import CLIMBED_MM, course_point
+    r = course_point({"start_mm": -10.0, "seed": 1})
+    assert r["problems"] == [] and r["falls"] == 0, r
+    assert r["body_rise_mm"] > CLIMBED_MM, r
+
+
 def test_crc_none_lets_corrupted_targets_reach_the_joints_default_crc_does_not(short_walk):
     code_n, none, err = mrowa_run(short_walk, "--crc", "none", "--ber", "1e-3", "--seed", "5")
     code_d, dflt, err2 = mrowa_run(short_walk, "--ber", "1e-3", "--seed", "5")
