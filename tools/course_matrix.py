@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import tempfile
 from pathlib import Path
 
 from mrowa.commands.common import format_table, non_negative_int, positive_number
-from mrowa.commands.experiment import parse_ints
+from mrowa.commands.experiment import parse_floats, parse_ints
 from mrowa.errors import InputError
 from mrowa.tools.experiments import sweep
 
@@ -60,18 +59,7 @@ def course_point(params: dict) -> dict:
 
 
 def parse_starts(text: str, arg: str = "--start-mm") -> list[float]:
-    out = []
-    for t in (t.strip() for t in text.split(",")):
-        try:
-            v = float(t)
-        except ValueError:
-            raise InputError(f"{arg}: expected numbers (mm), got {t!r}") from None
-        if not (math.isfinite(v) and abs(v) <= MAX_START_MM):
-            raise InputError(f"{arg}: each offset must be within ±{MAX_START_MM:g} mm, got {t}")
-        out.append(v)
-    if len(set(out)) != len(out):
-        raise InputError(f"{arg}: an offset is listed twice")
-    return out
+    return parse_floats(text, arg, lambda v: abs(v) <= MAX_START_MM, f"within ±{MAX_START_MM:g} mm")
 
 
 def summarise(records: list[dict]) -> dict:

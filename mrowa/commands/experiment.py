@@ -33,19 +33,25 @@ def parse_crcs(text: str, arg: str = "--crc") -> list[str]:
     return out
 
 
-def parse_probs(text: str, arg: str) -> list[float]:
+def parse_floats(text: str, arg: str, ok, what: str) -> list[float]:
+    """A comma-separated list of distinct finite numbers, each passing `ok`; `what` says
+    which values are allowed, for the error."""
     out = []
     for t in (t.strip() for t in text.split(",")):
         try:
             v = float(t)
         except ValueError:
             raise InputError(f"{arg}: expected numbers, got {t!r}") from None
-        if not (math.isfinite(v) and 0.0 < v < 1.0):
-            raise InputError(f"{arg}: each value must be in (0, 1), got {t}")
+        if not (math.isfinite(v) and ok(v)):
+            raise InputError(f"{arg}: each value must be {what}, got {t}")
         out.append(v)
     if len(set(out)) != len(out):
         raise InputError(f"{arg}: a value is listed twice")
     return out
+
+
+def parse_probs(text: str, arg: str) -> list[float]:
+    return parse_floats(text, arg, lambda v: 0.0 < v < 1.0, "in (0, 1)")
 
 
 def parse_prob(v: float, arg: str, open_low: bool = False) -> float:
