@@ -65,7 +65,7 @@ def test_margin_sign_is_inside_and_its_size_is_the_distance_to_the_edge(feet, co
     dists = []
     for i in range(len(hull)):
         a, b = np.array(hull[i]), np.array(hull[(i + 1) % len(hull)])
-        L2 = (b - a) @ (b - a)          # underflows to 0 for corners hypothesis puts ~1e-160 apart
+        L2 = (b - a) @ (b - a)          # can underflow to 0 for two nearly equal corners
         t = 0.0 if L2 == 0.0 else np.clip((np.array(com) - a) @ (b - a) / L2, 0, 1)
         dists.append(np.hypot(*(np.array(com) - a - t * (b - a))))
     assert abs(m) == pytest.approx(min(dists), abs=1e-6)
