@@ -33,6 +33,10 @@ from mrowa.tools.experiments import sweep
 # robot got up the ramp (the slow course test's criterion)
 CLIMBED_MM = 100.0
 MAX_START_MM = 200.0             # the course's flat start is 600 mm long
+# what a row keeps of a run's summary (docs/cluster.md lists them all)
+ROW_FIELDS = ("sim_s", "distance_m", "heading_deg", "body_rise_mm", "falls",
+              "min_stability_margin_mm", "stability_ticks", "stability_ticks_below_zero",
+              "problems", "digest")
 
 
 def course_point(params: dict) -> dict:
@@ -44,18 +48,7 @@ def course_point(params: dict) -> dict:
         path.write_text(f"[start]\ny_mm = {float(params['start_mm'])!r}\n")
         r = inprocess.run(RunOptions(scenario_path=str(path), seed=params["seed"],
                                      duration_s=params.get("duration_s")))
-    return {
-        "sim_s": r["sim_s"],
-        "distance_m": r["distance_m"],
-        "heading_deg": r["heading_deg"],
-        "body_rise_mm": r["body_rise_mm"],
-        "falls": r["falls"],
-        "min_stability_margin_mm": r["min_stability_margin_mm"],
-        "stability_ticks": r["stability_ticks"],
-        "stability_ticks_below_zero": r["stability_ticks_below_zero"],
-        "problems": r["problems"],
-        "digest": r["digest"],
-    }
+    return {k: r[k] for k in ROW_FIELDS}
 
 
 def parse_starts(text: str, arg: str = "--start-mm") -> list[float]:
