@@ -157,6 +157,7 @@ class Stage:
     moves: tuple[LegMove, ...]    # moves[i - 1] is leg i
     push: int | None              # the step (1-based) this stage's stance stroke completes
     body_mm_rad: tuple[float, float, float]   # body x, y (mm) and heading (rad) at the end
+    row: int | None = None        # the wave gait's row that swings (wave_gait.py)
 
     def phase(self, leg: int) -> int:
         return self.moves[leg - 1].phase
@@ -181,7 +182,9 @@ def stance_motion(before_mm: np.ndarray, after_mm: np.ndarray) -> tuple[float, f
 
 
 @dataclass
-class _Body:
+class PlannedBody:
+    """The body's planned planar pose (start frame), composed push by push."""
+
     x_mm: float = 0.0
     y_mm: float = 0.0
     heading_rad: float = 0.0
@@ -237,7 +240,7 @@ class TripodGait:
                 cache[k] = self.positions(step_k(k))
             return cache[k]
 
-        body = _Body()
+        body = PlannedBody()
         t = 0
         index = 0
         # current foot position per leg (O_i)

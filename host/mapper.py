@@ -115,7 +115,8 @@ class HeightMap:
             fig, ax = plt.subplots(figsize=(5, 7))
             kw = {}
             if name == "map_error_png":
-                lim = max(1.0, float(np.nanmax(np.abs(data))))
+                err = np.abs(data[np.isfinite(data)])     # no cells yet: nothing to scale
+                lim = max(1.0, float(err.max())) if err.size else 1.0
                 kw = {"vmin": -lim, "vmax": lim}
             im = ax.imshow(data, origin="lower", extent=ext, cmap=cmap, **kw)
             fig.colorbar(im, ax=ax, label=label)

@@ -6,7 +6,8 @@ A scenario has these top-level tables, each optional:
   [gait]       default step parameters and stage durations
   [cluster]    quantum_us
   [master]     gait_tick_hz, k_ticks, max_step_mm, max_turn_deg
-  [[commands]] at_s and one of walk_mm (+ direction_deg), turn_deg, pose, stop
+  [[commands]] at_s and one of walk_mm (+ direction_deg), turn_deg, pose, stop; a walk
+               or turn may name its gait (tripod, the default, or wave)
   [bus]        crc, bit_rate_hz, [[bus.faults]] (bus/faults.py)
   [terrain]    the ground (plant/terrain.py; replaces the default whole)
   [model]      the robot's mechanics (plant/model.py; mrowa/data/model.toml)
@@ -143,6 +144,17 @@ def _pose(t: Any, where: Where) -> gait.BodyPose:
         as_float(t.get("height_mm", 0.0), where / "height_mm", lo=-50, hi=50))
 
 
+def _gait_name(t: dict[str, Any], where: Where, kind: str) -> str:
+    if "gait" not in t:
+        return walk.TRIPOD
+    if kind not in ("walk_mm", "turn_deg"):
+        raise (where / "gait").error("only a walk_mm or turn_deg command takes a gait")
+    name = as_str(t["gait"], where / "gait")
+    if name not in walk.GAITS:
+        raise (where / "gait").error(f"expected one of {', '.join(walk.GAITS)}, got {name!r}")
+    return name
+
+
 def _commands(items: Any, where: Where) -> tuple[walk.Command, ...]:
     if not isinstance(items, list):
         raise where.error("expected an array of tables [[commands]]")
@@ -151,15 +163,18 @@ def _commands(items: Any, where: Where) -> tuple[walk.Command, ...]:
     for i, t in enumerate(items):
         w = where / i
         t = table(t, w)
-        at_ns, k = timed_choice(t, w, kinds)
+        at_ns, k = timed_choice(t, w, kinds, extra={"gait"})
+        g = _gait_name(t, w, k)
         if k == "walk_mm":
             out.append(walk.Command(at_ns, walk.WALK,
                                     distance_mm=as_float(t[k], w / k, lo=-100_000, hi=100_000),
                                     direction_deg=as_float(t.get("direction_deg", 0.0),
-                                                           w / "direction_deg", lo=-180, hi=180)))
+                                                           w / "direction_deg", lo=-180, hi=180),
+                                    gait=g))
         elif k == "turn_deg":
             out.append(walk.Command(at_ns, walk.TURN, angle_deg=as_float(t[k], w / k,
-                                                                          lo=-3600, hi=3600)))
+                                                                          lo=-3600, hi=3600),
+                                    gait=g))
         elif k == "pose":
             out.append(walk.Command(at_ns, walk.POSE, pose=_pose(t[k], w / k)))
         else:

@@ -90,6 +90,31 @@ def test_flat_walk_distance_within_10_percent(tmp_path):
     assert r["min_stability_margin_mm"] >= 0.0 and r["stability_ticks_below_zero"] == 0
 
 
+def test_flat_walk_in_the_wave_gait_keeps_five_feet_down(tmp_path):
+    """The wave gait through the whole cluster (in-process twin: the same run as the
+    eight processes, test_the_in_process_twin_gives_the_same_run_bit_for_bit)."""
+    from mrowa.cluster import inprocess
+    from mrowa.cluster.options import RunOptions
+    sc = scenario(tmp_path, "flat wave", 30.0,
+                  '[[commands]]\nat_s = 0.2\nwalk_mm = 300.0\ngait = "wave"\n')
+    (tmp_path / "out").mkdir()
+    r = inprocess.run(RunOptions(scenario_path=sc, out_dir=str(tmp_path / "out")))
+    assert r["problems"] == [] and r["falls"] == 0, r
+    assert r["commanded_distance_m"] == pytest.approx(0.3)
+    assert abs(r["distance_m"] - 0.3) <= 0.03, r
+    assert r["min_stability_margin_mm"] >= 0.0 and r["stability_ticks_below_zero"] == 0
+    import numpy as np
+    from mrowa.plant import model, world
+    gt = np.load(tmp_path / "out" / "ground_truth.npz")
+    walking = gt["t_ns"] > 2_000_000_000
+    clearance = (gt["foot_position_mm"][walking][:, :, 2] - model.load_params().foot_radius_mm
+                 - gt["ground_under_feet_mm"][walking])
+    down = (clearance < world.GROUND_CLEARANCE_MM).sum(axis=1)
+    # five feet down (the tripod has three), four for a moment as a foot lands
+    # (measured: 4 at 18 of 1380 samples)
+    assert down.min() >= 4 and (down >= 5).mean() > 0.95, np.bincount(down)
+
+
 @pytest.mark.slow
 def test_turn_90_degrees_within_10(tmp_path):
     sc = scenario(tmp_path, "turn", 20.0, "[[commands]]\nat_s = 0.2\nturn_deg = 90.0\n")

@@ -17,10 +17,12 @@ from typing import Sequence
 
 import numpy as np
 
-from mrowa.firmware import gait
+from mrowa.firmware import gait, wave_gait
 from mrowa.firmware.kinematics import LegGeometry
 
 WALK, TURN, POSE, STOP = "walk", "turn", "pose", "stop"
+TRIPOD, WAVE = "tripod", "wave"
+GAITS = (TRIPOD, WAVE)
 
 
 @dataclass(frozen=True)
@@ -33,6 +35,7 @@ class Command:
     direction_deg: float = 0.0
     angle_deg: float = 0.0         # turn: body yaw, counter-clockwise seen from above
     pose: gait.BodyPose = gait.LEVEL
+    gait: str = TRIPOD             # walk, turn: the gait it is walked with (GAITS)
 
 
 @dataclass(frozen=True)
@@ -63,20 +66,24 @@ def turn_steps(angle_rad: float, max_turn_rad: float) -> tuple[int, float]:
     return n, math.copysign(0.5 * (lo + hi), angle_rad)
 
 
-def steps_for(cmd: Command, limits: WalkLimits, pose: gait.BodyPose) -> list[gait.Step]:
-    """The seed-parameter steps that carry out one walk or turn command."""
+def steps_for(cmd: Command, limits: WalkLimits, pose: gait.BodyPose,
+              share: float = 1.0) -> list[gait.Step]:
+    """The seed-parameter steps that carry out one walk or turn command. `share`: the
+    step's part of a stance's stroke, 1 for the tripod (one push a stance), 2/5 for the
+    wave (five pushes over the tripod's forward-to-rear reach, p_i2 to p_i4)."""
     up = limits.offset_up_mm
     if cmd.kind == WALK:
         d = abs(cmd.distance_mm)
         if d == 0.0:
             return []
-        n = math.ceil(d / limits.max_step_mm - 1e-12)
+        n = math.ceil(d / (limits.max_step_mm * share) - 1e-12)
         s = cmd.distance_mm / n
         phi = math.radians(cmd.direction_deg)
         dx, dy = -s * math.sin(phi), s * math.cos(phi)
         return [gait.Step(gait.StepParams(dx, -dy, 0.0, up), pose)] * n
     if cmd.kind == TURN:
-        n, body_turn = turn_steps(math.radians(cmd.angle_deg), math.radians(limits.max_turn_deg))
+        n, body_turn = turn_steps(math.radians(cmd.angle_deg),
+                                  math.radians(limits.max_turn_deg) * share)
         return [gait.Step(gait.StepParams(0.0, 0.0, -body_turn, up), pose)] * n
     return []
 
@@ -114,7 +121,9 @@ class WalkPlanner:
     def __init__(self, legs: Sequence[LegGeometry], timing: gait.GaitTiming,
                  commands: Sequence[Command], limits: WalkLimits = WalkLimits()):
         self.legs = list(legs)
-        self.gait = gait.TripodGait(self.legs, timing)
+        self.timing = timing
+        self.gaits = {TRIPOD: gait.TripodGait(self.legs, timing),
+                      WAVE: wave_gait.WaveGait(self.legs, timing)}
         self.limits = limits
         self.pending = sorted(commands, key=lambda c: c.at_ns)  # stable: ties keep order
         self.pose = gait.LEVEL
@@ -163,17 +172,19 @@ class WalkPlanner:
             self.pose = cmd.pose
             feet = [gait.phase_positions(leg, gait.STILL, self.pose)[gait.STAND_PHASE]
                     for leg in self.legs]
-            dur = 2 * self.gait.timing.lift_ns
+            dur = 2 * self.timing.lift_ns
             for i in range(6):
                 self.segments[i].append(_Segment(t0, t0 + dur, self.segments[i][-1].b, feet[i],
                                                  gait.STAND_PHASE, self.segments[i][-1].phase))
             self.busy_until_ns = t0 + dur
             self.active = cmd
             return
-        steps = steps_for(cmd, self.limits, self.pose)
+        walker = self.gaits[cmd.gait]
+        share = 1.0 if cmd.gait == TRIPOD else 2.0 / walker.stance_pushes
+        steps = steps_for(cmd, self.limits, self.pose, share)
         if not steps:
             return
-        stages = list(self.gait.stages(steps, start_pose=self.pose))
+        stages = list(walker.stages(steps, start_pose=self.pose))
         self._append_stages(stages, t0)
         x, y, th = self.commanded_mm_rad
         dx, dy, dth = stages[-1].body_mm_rad

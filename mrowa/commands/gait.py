@@ -1,4 +1,4 @@
-"""`mrowa gait`: the tripod gait's stages for a walk of N steps (seed §4)."""
+"""`mrowa gait`: the stages of a walk of N steps, in the tripod gait (seed §4) or the wave."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from mrowa.cli import Parser
 from mrowa.commands.common import (add_json, finite_float, format_table, non_negative_int,
                                    positive_number, print_json)
 from mrowa.errors import InputError
-from mrowa.firmware import gait, kinematics
+from mrowa.firmware import gait, kinematics, wave_gait
 
 
 positive_ms = positive_number("ms")
@@ -18,7 +18,10 @@ positive_ms = positive_number("ms")
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=non_negative_int, required=True,
-                   help="number of steps (one step = one tripod's stance stroke)")
+                   help="number of steps (one step = one stance stroke of the pushing feet)")
+    p.add_argument("--gait", choices=("tripod", "wave"), default="tripod",
+                   help="tripod (the seed's, default) or wave (one leg swings at a time; "
+                        "a step is then a fifth of a stance: docs/gait.md)")
     p.add_argument("--offset-x", type=finite_float, default=0.0, metavar="MM",
                    help="the seed's offset_x per step, mm (default 0)")
     p.add_argument("--offset-y", type=finite_float, default=30.0, metavar="MM",
@@ -41,9 +44,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("gait", help="tripod gait stages for a walk (seed §4)",
+    p = sub.add_parser("gait", help="gait stages for a walk (seed §4; tripod or wave)",
                        description="Per stage, each leg's phase and foot target in O_i and the "
-                                   "body displacement so far, for N steps of the tripod gait. "
+                                   "body displacement so far, for N steps of the tripod gait "
+                                   "(or, with --gait wave, the wave gait). "
                                    "Parameters are the seed's (Eq. (6)): the stance feet move "
                                    "by (-offset_x, +offset_y), so the body moves by "
                                    "(+offset_x, -offset_y) per step.")
@@ -51,12 +55,13 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def walk(args) -> tuple[list[gait.Stage], gait.TripodGait]:
+def walk(args) -> tuple[list[gait.Stage], gait.TripodGait | wave_gait.WaveGait]:
     g = geometry.load_file(args.geometry) if args.geometry else geometry.default()
     params = gait.StepParams(args.offset_x, args.offset_y, math.radians(args.turn_deg), args.lift)
     pose = gait.BodyPose(math.radians(args.roll_deg), math.radians(args.pitch_deg), args.height)
-    tg = gait.TripodGait(g.legs, gait.GaitTiming(int(round(args.stroke_ms * 1e6)),
-                                                 int(round(args.lift_ms * 1e6))))
+    timing = gait.GaitTiming(int(round(args.stroke_ms * 1e6)), int(round(args.lift_ms * 1e6)))
+    tg = (wave_gait.WaveGait(g.legs, timing) if args.gait == "wave"
+          else gait.TripodGait(g.legs, timing))
     stages = list(tg.stages([gait.Step(params, pose)] * args.steps, start_pose=pose))
     # every target must be one the legs can take: an impossible walk is bad input
     for st in stages:
@@ -73,6 +78,7 @@ def stage_json(st: gait.Stage) -> dict:
     return {
         "index": st.index,
         "table_stage": st.table_stage,
+        "row": st.row,
         "t_start_ns": st.t_start_ns,
         "t_end_ns": st.t_end_ns,
         "push": st.push,
@@ -91,7 +97,7 @@ def run(args) -> int:
         plot_gait(stages, tg.legs, args.plot)
     x, y, th = stages[-1].body_mm_rad
     if args.json:
-        print_json({"steps": args.steps,
+        print_json({"steps": args.steps, "gait": args.gait,
                     "params": {"offset_x_mm": args.offset_x, "offset_y_mm": args.offset_y,
                                "alpha_z_deg": args.turn_deg, "offset_up_mm": args.lift},
                     "stages": [stage_json(s) for s in stages],
@@ -99,7 +105,8 @@ def run(args) -> int:
         return 0
     rows = []
     for st in stages:
-        label = "stand" if st.table_stage is None else str(st.table_stage)
+        label = ("stand" if st.table_stage is None and st.row is None
+                 else str(st.table_stage) if st.row is None else f"row {st.row}")
         legs = [f"{m.phase}:({m.target_mm[0]:.0f},{m.target_mm[1]:.0f},{m.target_mm[2]:.0f})"
                 for m in st.moves]
         bx, by, bth = st.body_mm_rad
