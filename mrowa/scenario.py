@@ -87,8 +87,10 @@ class Scenario:
 
 
 # The built-in default: a flat start, the 20 mm step, the 10° ramp (terrain in the
-# [terrain] table); walk ahead over both.
-DEFAULT_COMMANDS = ({"at_s": 0.5, "walk_mm": 2400.0},)
+# [terrain] table); walk ahead over both: the tripod on the flat start, the wave gait
+# (five feet down) from before the step to the plateau (docs/cluster.md)
+DEFAULT_COMMANDS = ({"at_s": 0.5, "walk_mm": 450.0},
+                    {"at_s": 0.5, "walk_mm": 1950.0, "gait": "wave"})
 
 
 def _cluster(t: dict[str, Any], where: Where) -> ClusterConfig:
@@ -211,7 +213,7 @@ def from_table(raw: dict[str, Any], source: str) -> Scenario:
     reject_unknown(head, {"name", "seed", "duration_s"}, where / "scenario")
     name = as_str(head.get("name", "default"), where / "scenario" / "name")
     seed = as_int(head.get("seed", 1), where / "scenario" / "seed", lo=0, hi=2**63 - 1)
-    duration = as_float(head.get("duration_s", 90.0), where / "scenario" / "duration_s",
+    duration = as_float(head.get("duration_s", 180.0), where / "scenario" / "duration_s",
                         positive=True)
     geo_over = table(raw.get("geometry", {}), where / "geometry")
     geom = geometry_mod.load(geo_over, where / "geometry")

@@ -145,9 +145,9 @@ def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 5 open: the margin still dips below 0 at tripod "
-                   "changes on the step and the ramp (docs/cluster.md)")
 def test_default_scenario_stability_margin_never_below_zero(default_course):
+    """The wave gait over the step and the ramp (five feet down), with the leg stopping a
+    landing foot at its switch (P5.3.2): measured 0 of 8824 ticks, at least 5.4 mm."""
     code, r, err, _out = default_course
     assert code == 0, err
     assert r["stability_ticks_below_zero"] == 0, (r["stability_ticks_below_zero"], r["stability_ticks"])
@@ -155,10 +155,9 @@ def test_default_scenario_stability_margin_never_below_zero(default_course):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 5 open: the course is one trajectory of a chaotic "
-                   "walk; from a start 10 mm back the footholds run away at the ramp's foot and "
-                   "the master stops the walk (docs/cluster.md, tools/course_matrix.py)")
 def test_the_course_is_climbed_from_a_start_10_mm_back():
+    """The course is one trajectory of a chaotic walk; the tripod lost it from here (the
+    footholds ran away at the ramp's foot and the master stopped the walk)."""
     from mrowa.tools.course_matrix import CLIMBED_MM, course_point
     r = course_point({"start_mm": -10.0, "seed": 1})
     assert r["problems"] == [] and r["falls"] == 0, r

@@ -47,7 +47,11 @@ def _joint(j, field="joint") -> int:
     return j - 1
 
 
-TOUCHDOWN_PRELOAD_MM = 2.0       # P5.3.2: how far a standing foot may be pressed down
+# P5.3.2 touchdown: a standing foot is never pressed below where its switch closed (a
+# preload would lift the body off the other feet: docs/cluster.md), and a foot that meets
+# the ground with its move still going down is stopped there within TOUCHDOWN_STOP_MS
+TOUCHDOWN_PRELOAD_MM = 0.0
+TOUCHDOWN_STOP_MS = 30.0
 
 
 class LegFirmware:
@@ -87,6 +91,7 @@ class LegFirmware:
         self.at_limit = [False] * JOINTS
         self._last_foot = None          # (time ms, q rad) of the last foot target: P5.3.1
         self._touch_z_mm = None         # foot z (O_i) where the switch last closed: P5.3.2
+        self._foot_target_mm = None     # the foot target being followed (O_i, as taken)
         self._target_while_off = [None] * JOINTS   # (counts, ms) commanded with torque off
         self._current_zero = scale.zero_counts
         self._current_limit_counts = scale.counts_away(cfg.current_limit_a)
@@ -147,8 +152,32 @@ class LegFirmware:
         if self.debounce.sample(periph.gpio_foot()) != was_down:
             # P5.3.2 touchdown: remember where the foot met the ground (FK once per
             # touchdown, not per tick); lift-off forgets it
-            self._touch_z_mm = (float(kinematics.fk(self.geom, [p / COUNTS_PER_RAD for p in self.position])[2])
-                                if not was_down else None)
+            if was_down:
+                self._touch_z_mm = None
+            else:
+                self._touch_z_mm = float(kinematics.fk(self.geom, [p / COUNTS_PER_RAD for p in self.position])[2])
+                self._stop_at_touchdown()
+
+    def _stop_at_touchdown(self) -> None:
+        """P5.3.2: a foot that meets the ground while its move still goes further down
+        (an early touchdown: a step, a slope) stops there. The move is replaced by one from
+        where the joints are to the target's x, y at the touchdown height, over
+        TOUCHDOWN_STOP_MS; run on, it would press the foot into the ground for up to a
+        gait tick and tip the body off its other feet."""
+        target = self._foot_target_mm
+        floor = self._touch_z_mm - TOUCHDOWN_PRELOAD_MM
+        if target is None or target[2] >= floor or not all(self.torque_on):
+            return
+        p = (target[0], target[1], floor)
+        try:
+            q = kinematics.ik(self.geom, p)
+        except kinematics.KinematicsError:
+            return                       # the move in flight stays: nothing half-done
+        self._foot_target_mm = p
+        self._last_foot = (self.ticks * self.tick_ms, q)
+        for j in range(JOINTS):
+            self.motion[j].reset(self._clamp(j, float(self.position[j]))[0])
+        self._move_all(q, TOUCHDOWN_STOP_MS)
 
     def _cut(self, j: int) -> None:
         self.torque_on[j] = False
@@ -186,10 +215,11 @@ class LegFirmware:
         self._check_motion_allowed()
         touch = self._touch_z_mm
         if touch is not None and p[2] < touch - TOUCHDOWN_PRELOAD_MM:
-            # P5.3.2: standing on the ground, never push the foot further into it than
-            # the preload: a foot that landed early (a step, a slope) stays where it landed
+            # P5.3.2: standing on the ground, never push the foot into it: a foot that
+            # landed early (a step, a slope) stays where it landed
             p = (p[0], p[1], touch - TOUCHDOWN_PRELOAD_MM)
         q = kinematics.ik(self.geom, p)       # raises before anything is touched
+        self._foot_target_mm = p
         # P5.3.1: a target that follows the last one within its move time continues a
         # stream; the segment then ends at the stream's chord velocity, not at rest
         now_ms = self.ticks * self.tick_ms
@@ -208,6 +238,7 @@ class LegFirmware:
         ms = _move_time(move_time_ms)
         self._check_motion_allowed()
         self._last_foot = None          # a stream ends here (P5.3.1)
+        self._foot_target_mm = None
         return self._move_all(q, ms)
 
     def _clamp(self, j: int, counts: float) -> tuple[float, bool]:
@@ -253,6 +284,7 @@ class LegFirmware:
         if len(joints) != JOINTS:
             raise CommandRejected("joints", f"needs {JOINTS} flags")
         self._last_foot = None          # a stream ends here (P5.3.1)
+        self._foot_target_mm = None
         for j in range(JOINTS):
             if not joints[j]:
                 continue
@@ -283,12 +315,14 @@ class LegFirmware:
 
     def hold(self) -> CommandResult:
         self._last_foot = None          # a stream ends here (P5.3.1)
+        self._foot_target_mm = None
         for j in range(JOINTS):
             self.motion[j].reset(self._clamp(j, float(self.position[j]))[0])
         return CommandResult()
 
     def emergency_stop(self) -> CommandResult:
         self._last_foot = None          # a stream ends here (P5.3.1)
+        self._foot_target_mm = None
         for j in range(JOINTS):
             self._cut(j)
         self.estop = True

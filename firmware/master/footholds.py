@@ -24,7 +24,7 @@ class Footholds:
     search_mm: float = 0.0                       # how far below the plan a foot looks for ground
                                                  # (0: the default course only steps up)
     body_rate_mm: float = 0.5                    # body lift change per gait tick, at most
-    deadband_mm: float = 4.0                     # a foothold this close to the last is the same
+    deadband_mm: float = 0.0                     # a foothold this close to the last is the same
     reach_mm_per_s: float = 50.0                 # a foot still not down when its lowering ends
     reach_max_mm: float = 12.0                   # reaches on, this fast and this far
     offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(6))
@@ -53,8 +53,9 @@ class Footholds:
         q = [v / 100.0 for v in status.q_cdeg]
         z = float(kinematics.fk(self.legs[i], np.radians(q))[2])
         offset = z - seg.b[2] + self.body_lift_mm
-        # the status was prepared a tick or two before the master reads it, the foot
-        # still coming down: small differences are that, not terrain
+        # the leg stops a landing foot at its switch (P5.3.2), so the touchdown is where
+        # it stands: a foot held to an older, higher foothold would stand off the ground
+        # (a 4 mm dead band here left stance feet hovering, docs/cluster.md)
         if abs(offset - self.offset_mm[i]) > self.deadband_mm:
             self.offset_mm[i] = offset
         self._searching[i] = False

@@ -38,6 +38,7 @@ class HostLinkSettings:
     telemetry_every_ns: int = 100_000_000      # 10 Hz: ~100 bytes, <10 % of 115200 baud
     heartbeat_timeout_ns: int = 1_500_000_000  # drive mode only
     drive_steps: int = 2                       # steps per drive chunk (one gait cycle)
+    stance_ahead_ns: int = 40_000_000          # the foot targets' lead: two gait ticks (central.py)
 
 
 @dataclass
@@ -96,7 +97,12 @@ class HostLink:
         for leg, st in statuses.items():
             q = np.radians(np.asarray(st.q_cdeg, dtype=float) / 100.0)
             feet[leg] = (bool(st.flags & C.Flag.FOOT_CONTACT), self.odometry.foot_in_body(leg, q))
-        for td in self.odometry.update(t_ns, feet):
+        # the legs the targets already sent hold on the ground (they run `stance_ahead_ns`
+        # ahead of the tick: a lift leaves as soon as it is commanded)
+        stance = {leg for leg in statuses
+                  if planner.segment(leg, t_ns + self.settings.stance_ahead_ns).phase
+                  in gait.ON_GROUND}
+        for td in self.odometry.update(t_ns, feet, stance):
             self._send(M.TOUCHDOWN, M.pack_touchdown(M.TouchdownEvent(
                 t_ns // 1_000_000, td.leg, td.pose_ok, td.foot_mm, self.touchdowns)))
             self.touchdowns += 1

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Collection, Mapping, Sequence
 
 import numpy as np
 
@@ -76,6 +76,12 @@ class LegOdometry:
     max_blind_ticks: int = 3
     blind_ticks: int = 0
     pose_ok: bool = True
+    # Trusted only on the level floor the walk starts on: over a step or a slope stance
+    # feet creep downhill (2-8 mm a stance on the default ramp) and the pitch drifts with
+    # nothing absolute to correct it (no IMU): fed the world's true joint angles and
+    # contacts the fit still drifts 9° by the ramp's top. A touchdown more than this off
+    # the start's floor (terrain, or the pose's own drift) is the last one trusted.
+    level_tol_mm: float = 5.0
 
     def foot_in_body(self, leg: int, q_rad) -> np.ndarray:
         g = self.legs[leg - 1]
@@ -87,9 +93,17 @@ class LegOdometry:
         return (float(self.t[0]), float(self.t[1]), float(self.t[2]), roll, pitch,
                 self.yaw_unwrapped)
 
-    def update(self, t_ns: int, feet: Mapping[int, tuple[bool, np.ndarray]]) -> list[Touchdown]:
-        """One gait tick: leg -> (foot contact, foot in O_R mm). Returns new touchdowns."""
-        down = {leg: p for leg, (c, p) in feet.items() if c}
+    def update(self, t_ns: int, feet: Mapping[int, tuple[bool, np.ndarray]],
+               stance: Collection[int] = ()) -> list[Touchdown]:
+        """One gait tick: leg -> (foot contact, foot in O_R mm). Returns new touchdowns.
+
+        `stance`: the legs the gait holds on the ground. An anchored foot of one of them
+        stays anchored while its switch opens: with five or six feet down, a foot that
+        carries next to nothing opens its switch for a tick or two without moving, and
+        re-anchoring it at a pose fitted from fewer feet ratchets that pose's error into
+        the map (docs/host-link.md)."""
+        down = {leg: p for leg, (c, p) in feet.items()
+                if c or (leg in stance and leg in self.anchors)}
         if not self.started:
             if len(down) < 3:
                 return []
@@ -100,7 +114,11 @@ class LegOdometry:
             del self.anchors[leg]            # lifted
         held = self._consistent(sorted(k for k in down if k in self.anchors), down)
         self.quality = len(held)
-        self.blind_ticks = self.blind_ticks + 1 if len(held) < 3 else 0
+        # trust needs three feet pressing their switches: the feet held through an open
+        # switch steady the fit but do not vouch for it (a foot that carries nothing may
+        # be sliding: on the ramp stance feet creep 2-8 mm downhill)
+        pressed = sum(1 for k in held if feet[k][0])
+        self.blind_ticks = self.blind_ticks + 1 if pressed < 3 else 0
         if self.blind_ticks > self.max_blind_ticks:
             self.pose_ok = False             # latched: nothing absolute brings it back
         self._fit(held, down)
@@ -115,6 +133,8 @@ class LegOdometry:
                 self.touchdowns += 1
                 out.append(Touchdown(t_ns, leg, (float(a[0]), float(a[1]), float(a[2])),
                                      self.pose_ok))
+                if abs(a[2] - self.foot_radius_mm) > self.level_tol_mm:
+                    self.pose_ok = False     # latched, as for a stumble
         return out
 
     def _consistent(self, held: list[int], down: Mapping[int, np.ndarray]) -> list[int]:
