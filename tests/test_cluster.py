@@ -147,7 +147,7 @@ def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
 @pytest.mark.slow
 def test_default_scenario_stability_margin_never_below_zero(default_course):
     """The wave gait over the step and the ramp (five feet down), with the leg stopping a
-    landing foot at its switch (P5.3.2): measured 0 of 8824 ticks, at least 5.4 mm."""
+    landing foot at its switch (P5.3.2): measured 0 of 8796 ticks, at least 4.3 mm."""
     code, r, err, _out = default_course
     assert code == 0, err
     assert r["stability_ticks_below_zero"] == 0, (r["stability_ticks_below_zero"], r["stability_ticks"])

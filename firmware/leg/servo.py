@@ -174,7 +174,8 @@ class LegFirmware:
         except kinematics.KinematicsError:
             return                       # the move in flight stays: nothing half-done
         self._foot_target_mm = p
-        self._last_foot = (self.ticks * self.tick_ms, q)
+        if self._last_foot is not None:  # the stream (P5.3.1) goes on from where it stopped
+            self._last_foot = (self._last_foot[0], q)
         for j in range(JOINTS):
             self.motion[j].reset(self._clamp(j, float(self.position[j]))[0])
         self._move_all(q, TOUCHDOWN_STOP_MS)
