@@ -218,6 +218,11 @@ class TripodGait:
     legs: Sequence[LegGeometry]
     timing: GaitTiming = field(default_factory=GaitTiming)
 
+    @property
+    def step_share(self) -> float:
+        """How much of the longest step the walk planner gives a step: all of it."""
+        return 1.0
+
     def positions(self, step: Step) -> list[np.ndarray]:
         return [phase_positions(leg, step.params, step.pose) for leg in self.legs]
 

@@ -87,6 +87,12 @@ class WaveGait:
         """How many pushes a stance lasts: a step's stroke is this share of the stance."""
         return len(self.rows) - 1
 
+    @property
+    def step_share(self) -> float:
+        """How much of the longest step the walk planner gives a step: a stance's pushes
+        then span the tripod's reach, p_i2..p_i4 (2/5 with six rows)."""
+        return 2.0 / self.stance_pushes
+
     def _stroke(self, step: Step) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """p_i3 and the stroke P_i of every leg for one step (O_i, mm)."""
         pos = [phase_positions(leg, step.params, step.pose) for leg in self.legs]
@@ -140,27 +146,16 @@ class WaveGait:
         if not steps:
             return
         swings = self._swings(steps, start_pose)
-        # put back: legs the walk leaves off p_i3, one row at a time
-        final_pose = steps[-1].pose
-        final = [phase_positions(leg, STILL, final_pose)[STAND_PHASE] for leg in self.legs]
-        ends = [c.copy() for c in current]
-        for sw in swings:
-            for leg in sw.legs:
-                ends[leg - 1] = sw.landing[leg].copy()
-            if sw.push is not None:
-                _, q = self._stroke(sw.push)
-                for i in range(6):
-                    if i + 1 not in sw.legs:
-                        ends[i] = ends[i] + q[i]
-        for r, row in enumerate(self.rows):
-            if any(np.max(np.abs(ends[leg - 1] - final[leg - 1])) > 1e-9 for leg in row):
-                swings.append(_Swing(r, row, {leg: final[leg - 1] for leg in row}, None, None))
-
+        final = [phase_positions(leg, STILL, steps[-1].pose)[STAND_PHASE] for leg in self.legs]
+        put_back = False
         body = PlannedBody()
         up = np.array([0.0, 0.0, steps[0].params.offset_up_mm])
         lowering: tuple[int, ...] = ()
         lift_ns, stroke_ns = self.timing.lift_ns, self.timing.stroke_ns
-        for sw in swings:
+        k = 0
+        while k < len(swings):
+            sw = swings[k]
+            k += 1
             # transition: the last row lowers, all stand, this row lifts
             moves = []
             for i in range(6):
@@ -202,6 +197,14 @@ class WaveGait:
                         (body.x_mm, body.y_mm, body.heading_rad), row=sw.row)
             t += stroke_ns
             lowering = sw.legs
+            if k == len(swings) and not put_back:
+                # put back, one row at a time, the legs the walk leaves off p_i3
+                put_back = True
+                landed = [current[i] - up if i + 1 in lowering else current[i] for i in range(6)]
+                swings += [_Swing(r, row, {leg: final[leg - 1] for leg in row}, None, None)
+                           for r, row in enumerate(self.rows)
+                           if any(np.max(np.abs(landed[leg - 1] - final[leg - 1])) > 1e-9
+                                  for leg in row)]
         # back to standing: the last row lowers
         lower_ns = lift_ns * 2 // 5
         moves = []

@@ -77,10 +77,10 @@ def test_the_rows_swing_in_their_order_and_a_lift_waits_for_the_row_before():
 
 
 def test_a_stance_stays_within_the_tripods_forward_and_rear_positions():
-    # walk.py gives the wave 2/5 of the tripod's longest step: five pushes span p_i2..p_i4
+    # the wave's steps are 2/5 of the tripod's longest: five pushes span p_i2..p_i4
     limits = walk_mod.WalkLimits()
     steps = walk_mod.steps_for(walk_mod.Command(0, walk_mod.WALK, 600.0, gait=walk_mod.WAVE),
-                               limits, gait.LEVEL, share=2 / 5)
+                               limits, gait.LEVEL, share=wave_gait.WaveGait(LEGS).step_share)
     assert len(steps) == 50
     stages = walk(steps)
     tripod_reach = [gait.phase_positions(leg, gait.StepParams(0.0, -limits.max_step_mm))

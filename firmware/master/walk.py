@@ -180,8 +180,7 @@ class WalkPlanner:
             self.active = cmd
             return
         walker = self.gaits[cmd.gait]
-        share = 1.0 if cmd.gait == TRIPOD else 2.0 / walker.stance_pushes
-        steps = steps_for(cmd, self.limits, self.pose, share)
+        steps = steps_for(cmd, self.limits, self.pose, walker.step_share)
         if not steps:
             return
         stages = list(walker.stages(steps, start_pose=self.pose))
