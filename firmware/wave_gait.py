@@ -31,9 +31,8 @@ from typing import Iterator, Sequence
 import numpy as np
 
 from mrowa.firmware.gait import (BodyPose, GaitTiming, LEVEL, LegMove, PlannedBody, STAND_PHASE,
-                                 STILL, Stage, Step, StepParams, leg_to_robot, phase_positions,
-                                 stance_motion)
-from mrowa.firmware.kinematics import LegGeometry
+                                 STILL, Stage, Step, phase_positions, stance_motion)
+from mrowa.firmware.kinematics import LegGeometry, leg_to_robot
 
 # Phoenix's wave order: the right side back to front, then the left (legs 1-3 left,
 # 4-6 right, front to back: docs/geometry.md)
@@ -80,7 +79,6 @@ class WaveGait:
 
     def __post_init__(self):
         self.rows = check_rows(self.rows)
-        self._row_of = {leg: r for r, row in enumerate(self.rows) for leg in row}
 
     @property
     def stance_pushes(self) -> int:

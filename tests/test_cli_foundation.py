@@ -77,6 +77,9 @@ def test_bad_cli_values_exit_2_with_one_line_naming_the_argument(args, names):
     ("[leg]\nq2_range_deg = [40.0, 10.0]\n", "leg.q2_range_deg"),
     ("[gait]\nstroke_ms = -5\n", "gait.stroke_ms"),
     ("[scenario]\nseed = 1.5\n", "scenario.seed"),
+    ('[[commands]]\nwalk_mm = 100.0\ngait = "ripple"\n', "commands.0.gait"),
+    ('[[commands]]\nwalk_mm = 100.0\ngait = 3\n', "commands.0.gait"),
+    ('[[commands]]\npose = {roll_deg = 2.0}\ngait = "wave"\n', "commands.0.gait"),
     ("[leg\n", "not valid TOML"),
 ])
 def test_bad_geometry_or_scenario_files_exit_2_naming_file_and_key(tmp_path, text, key):

@@ -11,7 +11,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mrowa import geometry, scenario
-from mrowa.errors import InputError
 from mrowa.firmware import gait, kinematics, wave_gait
 from mrowa.firmware.kinematics import leg_to_robot
 from mrowa.firmware.master import walk as walk_mod
@@ -152,18 +151,6 @@ def test_a_scenario_command_names_its_gait(tmp_path):
     assert scenario.load(str(p)).commands[0].gait == walk_mod.WAVE
     p.write_text(SCENARIO.format(extra=""))
     assert scenario.load(str(p)).commands[0].gait == walk_mod.TRIPOD
-
-
-@pytest.mark.parametrize("body, field", [
-    ('[[commands]]\nwalk_mm = 100.0\ngait = "ripple"\n', "commands.0.gait"),
-    ('[[commands]]\nwalk_mm = 100.0\ngait = 3\n', "commands.0.gait"),
-    ('[[commands]]\npose = {roll_deg = 2.0}\ngait = "wave"\n', "commands.0.gait"),
-])
-def test_a_bad_gait_names_the_field(tmp_path, body, field):
-    p = tmp_path / "s.toml"
-    p.write_text(body)
-    with pytest.raises(InputError, match=field.replace(".", r"\.")):
-        scenario.load(str(p))
 
 
 def test_mrowa_gait_prints_the_wave():
