@@ -64,7 +64,11 @@ class StepParams:
 
 @dataclass(frozen=True)
 class BodyPose:
-    """§4.3: roll about OY, pitch about OX, offset_z height (Eq. (9))."""
+    """§4.3: the body's pose over the ground it stands on. roll turns it about its Y
+    (forward) axis, pitch about its X (lateral) axis, offset_z raises it; signs by the
+    right-hand rule (docs/geometry.md): roll > 0 lowers the +X side (legs 4-6), pitch > 0
+    lifts the nose (+Y), offset_z > 0 lifts the body. The world's body_rpy_rad and the
+    IMU's attitude use the same names and signs."""
 
     roll_rad: float = 0.0
     pitch_rad: float = 0.0
@@ -85,28 +89,41 @@ def t_prime(step: StepParams) -> np.ndarray:
 
 
 def t_double_prime(pose: BodyPose) -> np.ndarray:
-    """Eq. (9): T'' = Trans(Z, offset_z)·Rot(X, pitch)·Rot(Y, roll)."""
+    """Eq. (9): T'' = Trans(Z, offset_z)·Rot(X, pitch)·Rot(Y, roll), the body's pose in
+    the level frame (the body's neutral place, its axes level)."""
     return trans(z=pose.offset_z_mm) @ rot_x(pose.pitch_rad) @ rot_y(pose.roll_rad)
+
+
+def body_from_level(pose: BodyPose) -> np.ndarray:
+    """T''⁻¹: what a point fixed in the level frame (a foot on the ground) is in O_R once
+    the body has taken `pose`. Eq. (10) as printed applies T'' itself to the feet, which
+    moves the *body* the other way (a raised pose lowered it, a positive pitch put the
+    nose down); with the seed's own words for offset_z ("the body's height above the
+    ground") and roll/pitch (turns of the body), the feet take the inverse."""
+    r = (rot_x(pose.pitch_rad) @ rot_y(pose.roll_rad))[:3, :3]
+    out = np.eye(4)
+    out[:3, :3] = r.T
+    out[:3, 3] = -r.T @ np.array([0.0, 0.0, pose.offset_z_mm])
+    return out
 
 
 def phase_positions(leg: LegGeometry, step: StepParams = STILL,
                     pose: BodyPose = LEVEL) -> np.ndarray:
     """The six foot positions p_i0..p_i5 of one leg, in O_i (mm), shape (6, 3).
 
-    Eqs. (7)-(8), with Eqs. (10)-(12) for the body pose. The pose's rotation acts in O_R
-    (pitch about the body's X, roll about its Y), so the stroke is computed in O_R and
-    brought back into O_i; with a level pose this is Eq. (7) exactly.
+    Eqs. (7)-(8), with Eqs. (9)-(12) for the body pose: the stance positions are
+    planned in the level frame (p_i3 at neutral, p_i4 = T'·p_i3, the turn about the
+    vertical) and carried into O_R by T''⁻¹ (body_from_level), so the stroke P_i is the
+    level stroke turned by (Rot(X, pitch)·Rot(Y, roll))⁻¹ (Eq. (11) in the body's own
+    frame). With a level pose this is Eq. (7) exactly.
     """
     o_i = leg.to_robot()
     o_i_inv = np.linalg.inv(o_i)
     p3_leg = np.append(np.asarray(leg.neutral_foot_mm, dtype=float), 1.0)
-    p3_r = t_double_prime(pose) @ o_i @ p3_leg                    # Eq. (10) (Eq. (7) when level)
-    p4_r_flat = t_prime(step) @ p3_r                              # Eq. (7)
-    stroke_r = p4_r_flat[:3] - p3_r[:3]
-    rot = (rot_x(pose.pitch_rad) @ rot_y(pose.roll_rad))[:3, :3]
-    p4_r = p3_r[:3] + rot @ stroke_r                              # Eqs. (11)-(12)
-    p3 = (o_i_inv @ p3_r)[:3]
-    p4 = (o_i_inv @ np.append(p4_r, 1.0))[:3]
+    p3_level = o_i @ p3_leg                                        # Eq. (7)'s p_i3^R
+    to_body = o_i_inv @ body_from_level(pose)
+    p3 = (to_body @ p3_level)[:3]                                  # Eq. (10)
+    p4 = (to_body @ (t_prime(step) @ p3_level))[:3]                # Eqs. (7), (11), (12)
     big_p = p4 - p3                                               # Eq. (8)
     up = np.array([0.0, 0.0, step.offset_up_mm])
     p2 = p3 - big_p

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from mrowa import geometry
 from mrowa.firmware import gait
 from mrowa.firmware.kinematics import ik, leg_to_robot, rot_x, rot_y, trans
+from mrowa.firmware.master.odometry import fit_rigid, rpy_of
 from mrowa.tools.plots import stance_intervals
 
 GEOM = geometry.default()
@@ -148,24 +149,54 @@ def test_swinging_tripod_aims_for_the_next_steps_positions():
 
 @settings(max_examples=100, deadline=None)
 @given(roll=st.floats(-0.2, 0.2), pitch=st.floats(-0.2, 0.2), z=st.floats(-20, 20))
-def test_roll_pitch_height_move_every_p_i3_exactly_as_eq_10(roll, pitch, z):
+def test_roll_pitch_height_carry_the_level_plan_into_the_body_by_t2_inverse(roll, pitch, z):
     pose = gait.BodyPose(roll, pitch, z)
-    t2 = trans(z=z) @ rot_x(pitch) @ rot_y(roll)                   # Eq. (9)
+    t2 = trans(z=z) @ rot_x(pitch) @ rot_y(roll)                   # Eq. (9): the body's pose
+    assert np.allclose(gait.body_from_level(pose), np.linalg.inv(t2), atol=1e-12)
+    step = gait.StepParams(0, 20, 0.05)
     for leg in LEGS:
-        p = gait.phase_positions(leg, gait.StepParams(0, 20, 0.05), pose)
-        p3_r = t2 @ leg.to_robot() @ np.append(leg.neutral_foot_mm, 1.0)   # Eq. (10)
-        assert np.allclose(leg_to_robot(leg, p[3]), p3_r[:3], atol=1e-9)
-        # Eqs. (11)-(12): the stroke is the level stroke turned by Rot(X,pitch)·Rot(Y,roll)
-        level = gait.phase_positions(leg, gait.StepParams(0, 20, 0.05))
-        stroke_level_r = leg.to_robot()[:3, :3] @ (level[4] - level[3])
+        p = gait.phase_positions(leg, step, pose)
+        p3_level = leg.to_robot() @ np.append(leg.neutral_foot_mm, 1.0)
+        # Eq. (10) with T''^-1: where a foot planted at p_i3 is once the body has the pose
+        assert np.allclose(leg_to_robot(leg, p[3]), (np.linalg.inv(t2) @ p3_level)[:3], atol=1e-9)
+        # Eqs. (11)-(12): the stroke is the level stroke T'·p3 - p3, turned into the body
         r = (rot_x(pitch) @ rot_y(roll))[:3, :3]
         stroke_r = leg.to_robot()[:3, :3] @ (p[4] - p[3])
-        # T' acts on the tilted p3: its rotation part sees the tilted foot, so compare
-        # against T' applied to p3_r directly
-        stroke_flat = (gait.t_prime(gait.StepParams(0, 20, 0.05)) @ p3_r)[:3] - p3_r[:3]
-        assert np.allclose(stroke_r, r @ stroke_flat, atol=1e-9)
-        if roll == 0 and pitch == 0 and z == 0:
-            assert np.allclose(stroke_r, stroke_level_r, atol=1e-9)
+        stroke_level = (gait.t_prime(step) @ p3_level)[:3] - p3_level[:3]
+        assert np.allclose(stroke_r, r.T @ stroke_level, atol=1e-9)
+
+
+def _body_pose_from_feet(pose):
+    """The body pose the standing feet imply: feet fixed on level ground, so the body's
+    rotation and height are the rigid motion that takes the level feet to the posed ones."""
+    level = np.array([leg_to_robot(g, gait.phase_positions(g)[3]) for g in LEGS])
+    posed = np.array([leg_to_robot(g, gait.phase_positions(g, gait.STILL, pose)[3]) for g in LEGS])
+    r, t = fit_rigid(posed, level)          # body frame -> level frame
+    roll, pitch, _ = rpy_of(r)
+    return roll, pitch, t[2]
+
+
+@pytest.mark.parametrize("name,pose,want", [
+    ("roll", gait.BodyPose(roll_rad=math.radians(6)), (6, 0, 0)),
+    ("pitch", gait.BodyPose(pitch_rad=math.radians(4)), (0, 4, 0)),
+    ("height", gait.BodyPose(offset_z_mm=15.0), (0, 0, 15)),
+])
+def test_each_pose_sign_is_the_bodys_own(name, pose, want):
+    """Issue 14: + height raises the body, + pitch lifts its nose, + roll lowers its +X
+    side (legs 4-6), all seen from the feet on the ground (docs/geometry.md)."""
+    roll, pitch, z = _body_pose_from_feet(pose)
+    assert math.degrees(roll) == pytest.approx(want[0], abs=1e-9)
+    assert math.degrees(pitch) == pytest.approx(want[1], abs=1e-9)
+    assert z == pytest.approx(want[2], abs=1e-9)
+    level = {g.leg: leg_to_robot(g, gait.phase_positions(g)[3]) for g in LEGS}
+    posed = {g.leg: leg_to_robot(g, gait.phase_positions(g, gait.STILL, pose)[3]) for g in LEGS}
+    dz = {leg: posed[leg][2] - level[leg][2] for leg in level}
+    if name == "height":                    # every foot reaches further down
+        assert all(v == pytest.approx(-15.0) for v in dz.values())
+    if name == "pitch":                     # the front feet (legs 1, 4) reach down, rear up
+        assert dz[1] < 0 and dz[4] < 0 and dz[3] > 0 and dz[6] > 0
+    if name == "roll":                      # the +X side (legs 4-6) comes down: feet shorter
+        assert all(dz[leg] > 0 for leg in (4, 5, 6)) and all(dz[leg] < 0 for leg in (1, 2, 3))
 
 
 def test_stage_timing_is_integer_ns_and_contiguous():
