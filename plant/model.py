@@ -28,6 +28,7 @@ from mrowa.geometry import Geometry
 DEFAULTS_NAME = "mrowa/data/model.toml"
 MM = 1e-3
 GRAVITY_M_S2 = 9.81
+TESLA_PER_GAUSS = 1e-4
 INTEGRATORS = {"euler": "Euler", "implicitfast": "implicitfast", "implicit": "implicit",
                "rk4": "RK4"}
 
@@ -65,6 +66,8 @@ class ModelParams:
     timestep_ns: int
     integrator: str
     solver_iterations: int
+    imu_position_mm: tuple[float, float, float]
+    earth_field_gauss: tuple[float, float, float]
 
     @property
     def armature_kg_m2(self) -> float:
@@ -114,6 +117,16 @@ def _solimp(v, w):
     if not (0.0 < d0 < 1.0 and 0.0 < dwidth < 1.0 and width > 0.0):
         raise w.error("expected [dmin, dmax, width] with 0 < dmin, dmax < 1 and width > 0")
     return d0, dwidth, width
+
+
+def _bounded_list(n, bound):
+    def read(v, w):
+        vals = as_floats(v, n, w)
+        for i, x in enumerate(vals):
+            if not -bound <= x <= bound:
+                raise (w / i).error(f"must be within ±{bound:g}, got {x!r}")
+        return vals
+    return read
 
 
 def _integrator(v, w):
@@ -167,6 +180,10 @@ _SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
         "timestep_ns": ("timestep_ns", lambda v, w: as_int(v, w, lo=10_000, hi=10_000_000)),
         "integrator": ("integrator", _integrator),
         "solver_iterations": ("solver_iterations", lambda v, w: as_int(v, w, lo=1, hi=1000)),
+    },
+    "imu": {
+        "position_mm": ("imu_position_mm", _bounded_list(3, 500.0)),
+        "earth_field_gauss": ("earth_field_gauss", _bounded_list(3, 10.0)),
     },
 }
 
@@ -262,7 +279,8 @@ def build_mjcf(geometry: Geometry, params: ModelParams, terrain, *,
     w('  <compiler angle="radian" autolimits="true"/>')
     w(f'  <option timestep="{_f(p.timestep_ns * 1e-9)}" integrator="{INTEGRATORS[p.integrator]}" '
       f'iterations="{p.solver_iterations}" cone="{p.contact_cone}" '
-      f'impratio="{_f(p.contact_impratio)}" gravity="0 0 {_f(-GRAVITY_M_S2)}"/>')
+      f'impratio="{_f(p.contact_impratio)}" gravity="0 0 {_f(-GRAVITY_M_S2)}" '
+      f'magnetic="{_v(*(b * TESLA_PER_GAUSS for b in p.earth_field_gauss))}"/>')
     w('  <size memory="4M"/>')
     w('  <asset>')
     for k, hf in enumerate(tiles):
@@ -294,6 +312,9 @@ def build_mjcf(geometry: Geometry, params: ModelParams, terrain, *,
     if p.electronics_mass_kg > 0:
         w(f'      <geom name="electronics" type="box" size="0.04 0.05 0.005" pos="0 0 0.0075" '
           f'mass="{_f(p.electronics_mass_kg)}" {_NO_COLLISION} rgba="0.1 0.5 0.2 1"/>')
+    # the localisation module's IMU (plant/imu): its axes are O_R's
+    w(f'      <site name="imu" type="box" size="0.005 0.005 0.002" '
+      f'pos="{_v(*(c * MM for c in p.imu_position_mm))}" rgba="0.9 0.6 0.1 1"/>')
     for i, g in enumerate(geometry.legs):
         n = g.leg
         # q1 servo: fixed to the body at the mount, shaft vertical
@@ -344,6 +365,10 @@ def build_mjcf(geometry: Geometry, params: ModelParams, terrain, *,
     w('  <sensor>')
     for g in geometry.legs:
         w(f'    <touch name="touch{g.leg}" site="foot{g.leg}"/>')
+    # after the touch sensors, in this order: sensordata[6:15] (plant/world.py)
+    w('    <accelerometer name="imu_accel" site="imu"/>')
+    w('    <gyro name="imu_gyro" site="imu"/>')
+    w('    <magnetometer name="imu_magn" site="imu"/>')
     w('  </sensor>')
     w('</mujoco>')
     return "\n".join(out) + "\n"

@@ -22,6 +22,7 @@ from mrowa.geometry import Geometry
 from mrowa.geometry import default as default_geometry
 from mrowa.plant import model as model_mod
 from mrowa.plant import terrain as terrain_mod
+from mrowa.plant.imu.truth import TruthLog
 from mrowa.plant.mechanics import InitialPose, LegDrive, LegState
 from mrowa.plant.model import ModelParams
 from mrowa.plant.terrain import Terrain
@@ -234,6 +235,13 @@ class World:
         self._qpos_legs = d.qpos[_FREE_QPOS:].reshape(LEGS, JOINTS)
         self._qvel_legs = d.qvel[_FREE_QVEL:].reshape(LEGS, JOINTS)
         self._touch = d.sensordata[:LEGS]
+        # the IMU site's sensors (plant/imu/truth.py), logged after every timestep
+        adr = {name: int(m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, name)])
+               for name in ("imu_accel", "imu_gyro", "imu_magn")}
+        self._imu_accel = d.sensordata[adr["imu_accel"]:adr["imu_accel"] + 3]
+        self._imu_gyro = d.sensordata[adr["imu_gyro"]:adr["imu_gyro"] + 3]
+        self._imu_magn = d.sensordata[adr["imu_magn"]:adr["imu_magn"] + 3]
+        self.imu_truth = TruthLog()
         # live view of MuJoCo's bad-qpos/qvel/qacc warning counters (contiguous enums)
         bad = sorted(int(b) for b in self._BAD)
         assert bad == list(range(bad[0], bad[0] + len(bad)))
@@ -296,6 +304,7 @@ class World:
             d.time = 0.0
             mujoco.mj_forward(m, d)
         self.t_ns = 0
+        self.imu_truth = TruthLog()
         self._read_out()
         return self.leg_states()
 
@@ -312,7 +321,12 @@ class World:
             leg = int(np.argwhere(~np.isfinite(t))[0][0]) + 1
             raise ValueError(f"leg {leg}: joint torque is not finite: {t[leg - 1].tolist()}")
         self._ctrl[:] = t.ravel()
-        mujoco.mj_step(self.model, self.data, self.substeps)
+        m, d, log, ts = self.model, self.data, self.imu_truth, self.timestep_ns
+        for k in range(self.substeps):
+            mujoco.mj_step(m, d)
+            # MuJoCo computes the sensors at the step's start, from the state then and
+            # the accelerations of the step: the record holds from the step's start time
+            log.append(self.t_ns + k * ts, self._imu_accel, self._imu_gyro, self._imu_magn)
         self._check_warnings()
         self.t_ns += self.quantum_ns
         self._read_out()
