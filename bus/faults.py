@@ -28,7 +28,7 @@ import numpy as np
 
 from mrowa.config import Where, as_float, as_int, as_str, reject_unknown
 
-CS_COUNT = 6
+CS_COUNT = 7                      # CS0..CS5 the legs, CS6 the IMU (docs/protocol.md P1.1)
 DIRECTIONS = ("mosi", "miso")
 
 _COMMON = {"kind", "direction", "cs", "name"}
@@ -96,7 +96,7 @@ def _parse_cs(v: Any, w: Where) -> tuple[int, ...]:
     if v == "all":
         return tuple(range(CS_COUNT))
     if not isinstance(v, list) or not v:
-        raise w.error(f"expected \"all\" or a non-empty list of chip-selects 0..5, got {v!r}")
+        raise w.error(f"expected \"all\" or a non-empty list of chip-selects 0..{CS_COUNT - 1}, got {v!r}")
     cs = tuple(as_int(x, w / j, lo=0, hi=CS_COUNT - 1) for j, x in enumerate(v))
     if len(set(cs)) != len(cs):
         raise w.error(f"chip-select listed twice: {v!r}")

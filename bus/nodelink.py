@@ -8,6 +8,7 @@ a LinkError naming what is wrong.
 
 from __future__ import annotations
 
+import math
 import struct
 from dataclasses import dataclass, field
 
@@ -304,8 +305,9 @@ def unpack_advance_master(data: bytes) -> AdvanceMaster:
 
 
 MASTER_STANDING, MASTER_WALKING, MASTER_HALTED, MASTER_DONE = 0, 1, 2, 3
-_DONE_M = struct.Struct("<BB3dqBB")    # state, failed_leg, commanded x/y/heading, idle_until_ns,
-                                       # n_verdicts, n_xfers
+_DONE_M = struct.Struct("<BB3d3dqBB")  # state, failed_leg, commanded x/y/heading, attitude
+                                       # roll/pitch/yaw, idle_until_ns, n_verdicts, n_xfers
+_NO_ATTITUDE = (math.nan, math.nan, math.nan)       # on the wire: no estimate
 
 
 @dataclass
@@ -317,11 +319,15 @@ class DoneMaster:
     transfers: list[tuple[int, int, bytes]]         # (cs, cs_mask, MOSI) for the next boundary
     idle_until_ns: int = 0                          # nothing to do before this time
     uart: bytes = b""                               # bytes the master's UART sends to the host
+    attitude_rad: tuple[float, float, float] | None = None   # the IMU's estimate, if any
 
 
 def pack_done_master(d: DoneMaster) -> bytes:
     parts = [_header(DONE_MASTER),
-             _DONE_M.pack(d.state, d.failed_leg, *d.commanded, d.idle_until_ns, len(d.verdicts),
+             _DONE_M.pack(d.state, d.failed_leg, *d.commanded,
+                          *(d.attitude_rad if d.attitude_rad is not None else _NO_ATTITUDE),
+                          d.idle_until_ns,
+                          len(d.verdicts),
                           len(d.transfers)),
              bytes(1 if v else 0 for v in d.verdicts)]
     for cs, mask, frame in d.transfers:
@@ -337,11 +343,12 @@ def unpack_done_master(data: bytes) -> DoneMaster:
     except struct.error as e:
         raise LinkError(f"DONE_MASTER: {e}") from None
     off += _DONE_M.size
-    n_verd, n_xfer = v[6], v[7]
+    n_verd, n_xfer = v[9], v[10]
     verdicts = [b != 0 for b in data[off:off + n_verd]]
     if len(verdicts) != n_verd:
         raise LinkError("DONE_MASTER: verdicts run past the message end")
     off += n_verd
     xfers, off = _frames(data, off, n_xfer, _XFER, "DONE_MASTER")
-    return DoneMaster(v[0], v[1], v[2:5], verdicts, [(c, m, f) for c, m, f in xfers], v[5],
-                      _unpack_uart(data, off, "DONE_MASTER"))
+    return DoneMaster(v[0], v[1], v[2:5], verdicts, [(c, m, f) for c, m, f in xfers], v[8],
+                      _unpack_uart(data, off, "DONE_MASTER"),
+                      None if math.isnan(v[5]) else v[5:8])

@@ -1,6 +1,8 @@
-"""The SPI wire (DESIGN.md §4, docs/protocol.md P1): one master, chip-selects CS0..CS5
-(CS c selects leg c + 1), full duplex, mode 0, MSB first, timing from the bit rate in
-integer nanoseconds; the fault chain sits between each sender and its receiver.
+"""The SPI wire (DESIGN.md §4, docs/protocol.md P1): one master, chip-selects CS0..CS6
+(CS c < 6 selects leg c + 1, CS6 the IMU), full duplex, MSB first, timing from the bit
+rate in integer nanoseconds; the fault chain sits between each sender and its receiver.
+The legs run in SPI mode 0 at the bus's bit rate; a chip-select may have its own mode
+and rate (the IMU: mode 3, at most 1 MHz), as the master's QSPI runs its queue.
 
 Physics of the chip-selects: a leg drives MISO only while it sees its CS low. No leg
 selected ⇒ MISO reads the pull-up, 0xFF; two selected ⇒ MISO is the AND of both
@@ -23,7 +25,10 @@ IDLE = 0xFF                      # P1.4: MISO pulled up
 
 
 class Slave(Protocol):
-    """What the wire needs from a leg (LegEndpoint fits)."""
+    """What the wire needs from a slave (LegEndpoint fits). A slave whose MISO depends
+    on the MOSI clocking in (the IMU's word-by-word pipeline) also has
+    `respond(mosi, t_ns) -> bytes`, asked instead of miso_frame() with the MOSI as it
+    arrives; it must not change the slave (receive() does)."""
 
     def miso_frame(self) -> bytes: ...
     def receive(self, frame: bytes, t_ns: int): ...   # -> object with .accepted, .result
@@ -59,6 +64,8 @@ class TransferResult:
     miso_class: FrameClass | None = None
     miso_accepted: bool = False
     pending: int = 0           # verdicts still to come from receivers in other processes
+    bit_rate: int = DEFAULT_BIT_RATE   # the clock this transfer ran at
+    mode: int = 0              # SPI mode (0: clock idles low; 3: idles high)
 
     @property
     def clocked_bytes(self) -> int:
@@ -70,11 +77,13 @@ class SpiWire:
                  faults: FaultChain | None = None, ledger: Ledger | None = None,
                  codec: Codec | None = None,
                  judge: Callable[[int, bytes], tuple[bool, str]] | None = None,
-                 tracers: tuple = ()):
+                 tracers: tuple = (), cs_modes: dict[int, tuple[int, int]] | None = None):
         if bit_rate <= 0:
             raise ValueError(f"bit rate must be > 0, got {bit_rate}")
         self.frame_len = frame_len
         self.bit_rate = bit_rate
+        # chip-select -> (SPI mode, highest bit rate) where it differs from the legs'
+        self.cs_modes = dict(cs_modes or {})
         self.faults = faults or FaultChain()
         self.ledger = ledger if ledger is not None else Ledger()
         self.codec = codec or Codec()
@@ -91,7 +100,11 @@ class SpiWire:
         self.slaves[cs] = slave
 
     def _judge_miso(self, leg: int, miso: bytes) -> tuple[bool, str]:
-        """The master's acceptance rule P4.8 (integrity only)."""
+        """The master's acceptance rule P4.8 (integrity only). The IMU's words carry no
+        check of their own: only the master's driver, which knows what it asked, can
+        judge them (docs/imu.md)."""
+        if leg > 6:
+            return True, ""
         try:
             self.codec.decode_response(leg, miso)
         except FrameError as e:
@@ -103,8 +116,14 @@ class SpiWire:
         """Duration of one nominal frame (for the master's schedule)."""
         return self.duration_ns(self.frame_len)
 
-    def duration_ns(self, nbytes: int) -> int:
-        return bit_time_ns(nbytes * 8, self.bit_rate)
+    def duration_ns(self, nbytes: int, cs: int | None = None) -> int:
+        return bit_time_ns(nbytes * 8, self.rate_of(cs))
+
+    def rate_of(self, cs: int | None) -> int:
+        """The bit rate the master clocks chip-select `cs` at."""
+        if cs in self.cs_modes:
+            return min(self.bit_rate, self.cs_modes[cs][1])
+        return self.bit_rate
 
     def transfer(self, cs: int, mosi: bytes, t_ns: int, *, cs_mask: int | None = None) -> TransferResult:
         """One transfer addressed to chip-select `cs` at t_ns (integer ns). `cs_mask`
@@ -118,7 +137,7 @@ class SpiWire:
             raise ValueError(f"transfer at {t_ns} ns overlaps the one ending at {self.busy_until} ns")
         mask = (1 << cs) if cs_mask is None else cs_mask
         if not 0 <= mask < (1 << CS_COUNT):
-            raise ValueError(f"cs_mask {mask:#x} outside CS0..CS5")
+            raise ValueError(f"cs_mask {mask:#x} outside CS0..CS{CS_COUNT - 1}")
         selected = [c for c in range(CS_COUNT) if mask >> c & 1]
         # the master may clock any byte count (a conformance test of P4.2 does); a leg's
         # shift register runs dry after its frame and reads idle
@@ -127,11 +146,20 @@ class SpiWire:
         # MOSI deliveries through each selected chip-select's fault chain
         requests = [(c, self.faults.apply("mosi", c, mosi)) for c in selected]
         seen = sorted({d.cs for _, d in requests if d.cs is not None})
-        # the legs that see their CS load their response before the first clock (P1.3)
+        # the legs that see their CS load their response before the first clock (P1.3);
+        # a slave with `respond` shifts out as the MOSI it sees shifts in
+        arriving = {}
+        for _, d in requests:
+            if d.cs is not None:
+                arriving.setdefault(d.cs, d.data)
         driven = {}
         for c in seen:
             slave = self.slaves.get(c)
-            if slave is not None:
+            if slave is None:
+                continue
+            if hasattr(slave, "respond"):
+                driven[c] = slave.respond(arriving[c], t_ns)[:n].ljust(n, bytes((IDLE,)))
+            else:
                 driven[c] = slave.miso_frame()[:n].ljust(n, bytes((IDLE,)))
         miso_deliv = {c: self.faults.apply("miso", c, f) for c, f in driven.items()}
         # truncation: the CS rises early for everyone, both lines
@@ -146,10 +174,12 @@ class SpiWire:
         miso = bytes(line)
         answerer = cs if cs in driven else (min(driven) if driven else None)
         sent_miso = driven.get(answerer, b"")
-        end = t_ns + self.duration_ns(clocked)
+        rate = self.rate_of(cs)
+        end = t_ns + bit_time_ns(clocked * 8, rate)
         res = TransferResult(t_ns=t_ns, end_ns=end, cs=cs, cs_mask=mask,
                              cs_seen=sum(1 << c for c in seen), sent_mosi=bytes(mosi),
-                             sent_miso=sent_miso, mosi=b"", miso=miso)
+                             sent_miso=sent_miso, mosi=b"", miso=miso, bit_rate=rate,
+                             mode=self.cs_modes.get(cs, (0, 0))[0])
         # hand each request to the leg that received it; the ledger books each delivery
         if not requests:
             t = self.ledger.offer(leg, "mosi")

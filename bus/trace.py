@@ -1,7 +1,8 @@
 """Traces of the bus (DESIGN.md §4, docs/protocol.md P9): a JSON-lines frame log and a
-VCD waveform (SCLK, MOSI, MISO, CS0..CS5; SPI mode 0, CS active low, timescale 1 ns)
-that sigrok-cli's `spi` decoder reads back to the logged bytes. A run writing traces
-into a folder names them frames.jsonl and bus.vcd.
+VCD waveform (SCLK, MOSI, MISO, CS0..CS6; CS active low, timescale 1 ns) that
+sigrok-cli's `spi` decoder reads back to the logged bytes: the legs' chip-selects in SPI
+mode 0, the IMU's (CS6) in mode 3, where SCLK idles high. A run writing traces into a
+folder names them frames.jsonl and bus.vcd.
 
 The waveform shows each line as its receiver saw it: CSn low only where a leg saw its
 chip-select, MOSI as the receiving leg clocked it in, MISO as the master clocked it in.
@@ -14,7 +15,10 @@ from pathlib import Path
 
 from mrowa.bus.faults import CS_COUNT
 from mrowa.bus.spi import TransferResult
+from mrowa.firmware.protocol import adis16405 as imu
 from mrowa.firmware.protocol.codec import FrameError
+
+IMU_CS = 6
 
 FRAMES_NAME = "frames.jsonl"
 VCD_NAME = "bus.vcd"
@@ -27,6 +31,7 @@ class FrameLog:
         self.path = Path(path)
         self.f = self.path.open("w", encoding="utf-8")
         self.decode = decode
+        self._imu = ImuWords()
 
     def write(self, r: TransferResult, wire) -> None:
         main = next((d for d in r.deliveries if d.to_cs == r.cs), r.deliveries[0])
@@ -41,7 +46,7 @@ class FrameLog:
             obj["deliveries"] = [{"to_cs": d.to_cs, "mosi": d.data.hex(), "result": d.result,
                                   "verdict": d.frame_class.value} for d in r.deliveries]
         if self.decode:
-            obj["decoded"] = _decode(r, wire)
+            obj["decoded"] = self._imu.decode(r) if r.cs == IMU_CS else _decode(r, wire)
         self.f.write(json.dumps(obj, separators=(",", ":")) + "\n")
 
     def close(self) -> None:
@@ -65,6 +70,43 @@ def _decode(r: TransferResult, wire) -> dict:
     except FrameError as e:
         out["response"] = {"error": str(e)}
     return out
+
+
+class ImuWords:
+    """The IMU's transfers in words (docs/imu.md): each MOSI word as a command, each MISO
+    word as the answer it carries, following the pipeline across transfers (a word's
+    answer comes out in the next one) and the bursts' 12 data words."""
+
+    def __init__(self):
+        self.pending = "idle"             # what the next MISO word answers
+        self.sens_avg = 0x0402            # the part's default; followed through its writes
+
+    def decode(self, r: TransferResult) -> dict:
+        words = [int.from_bytes(r.sent_mosi[i:i + 2], "big") for i in range(0, len(r.sent_mosi) - 1, 2)]
+        miso = [int.from_bytes(r.miso[i:i + 2], "big") for i in range(0, len(r.miso) - 1, 2)]
+        out = {"mosi": [imu.describe(w) for w in words[:1]], "miso": []}
+        if words and words[0] == imu.BURST_CMD:
+            out["mosi"] = ["burst"]
+            out["miso"] = [self._answer(miso[0])] if miso else []
+            for addr, w in zip(imu.BURST, miso[1:]):
+                out["miso"].append({"register": imu.NAMES[addr], "word": f"{w:04x}",
+                                    "nd": bool(w & imu.ND), "ea": bool(w & imu.EA),
+                                    "value": imu.output_value(addr, w, self.sens_avg)})
+            self.pending = "idle"
+        else:
+            if miso:
+                out["miso"].append(self._answer(miso[0]))
+            self.pending = imu.describe(words[0]) if words else "idle"
+            if words and words[0] & 0x8000 and (words[0] >> 8) & 0x7E == imu.SENS_AVG:
+                hi = (words[0] >> 8) & 1
+                b = words[0] & 0xFF
+                self.sens_avg = (self.sens_avg & 0xFF) | b << 8 if hi else (self.sens_avg & 0xFF00) | b
+        if len(r.miso) % 2:
+            out["cut_short"] = True
+        return out
+
+    def _answer(self, word: int) -> dict:
+        return {"answers": self.pending, "word": f"{word:04x}"}
 
 
 class VcdWriter:
@@ -104,22 +146,34 @@ class VcdWriter:
         if n == 0:
             return
         mosi = r.mosi if r.mosi else r.sent_mosi[:n]
-        rate2 = 2 * wire.bit_rate
+        rate2 = 2 * r.bit_rate
+        idle = 1 if r.mode == 3 else 0           # CPOL
 
         def half(k: int) -> int:     # half-bit edge k, integer ns, rounded up
             return r.t_ns + -(-k * 1_000_000_000 // rate2)
 
+        if self.level["SCLK"] != idle:
+            # the master switches the QSPI's clock polarity between queues, with every
+            # chip-select high (the last transfer ended at least a frame gap ago)
+            self._at(r.t_ns - 1, {"SCLK": idle})
         cs_low = {f"CS{c}": 0 for c in range(CS_COUNT) if r.cs_seen >> c & 1}
         for i in range(n * 8):
             mo = (mosi[i // 8] >> (7 - i % 8)) & 1
             mi = (r.miso[i // 8] >> (7 - i % 8)) & 1
+            # data change on the falling edge, sampled on the rising one (modes 0 and 3);
+            # in mode 3 the falling edge leads each bit, in mode 0 the clock is already low
             ch = {"SCLK": 0, "MOSI": mo, "MISO": mi}
             if i == 0:
                 ch.update(cs_low)
-            self._at(half(2 * i), ch)            # data changes on the falling edge
-            self._at(half(2 * i + 1), {"SCLK": 1})   # sampled on the rising edge
-        # the last falling edge ends the transfer: CS released, lines idle high
-        self._at(half(2 * n * 8), {"SCLK": 0, "MOSI": 1, "MISO": 1,
+                if idle:                          # CS falls with the clock still high
+                    self._at(half(0), {"SCLK": 1, **cs_low})
+                    self._at(half(0) + 1, {"SCLK": 0, "MOSI": mo, "MISO": mi})
+                    self._at(half(1), {"SCLK": 1})
+                    continue
+            self._at(half(2 * i), ch)
+            self._at(half(2 * i + 1), {"SCLK": 1})
+        # the transfer ends: CS released, data lines idle high, the clock at its idle level
+        self._at(half(2 * n * 8), {"SCLK": idle, "MOSI": 1, "MISO": 1,
                                    **{k: 1 for k in cs_low}})
 
     def close(self) -> None:

@@ -31,7 +31,7 @@ def test_seed_is_stable_and_per_user():
     ([{"kind": "ber"}], "key 'bus.faults.0.ber': required"),
     ([{"kind": "ber", "ber": 1.5}], "key 'bus.faults.0.ber': must be <= 1.0"),
     ([{"kind": "ber", "ber": 0.1, "rate": 2}], "key 'bus.faults.0.rate': unknown key"),
-    ([{"kind": "ber", "ber": 0.1, "cs": [6]}], "key 'bus.faults.0.cs.0': must be <= 5"),
+    ([{"kind": "ber", "ber": 0.1, "cs": [7]}], "key 'bus.faults.0.cs.0': must be <= 6"),
     ([{"kind": "ber", "ber": 0.1, "cs": "some"}], "key 'bus.faults.0.cs': expected \"all\""),
     ([{"kind": "ber", "ber": 0.1, "direction": "up"}], "key 'bus.faults.0.direction'"),
     ([{"kind": "misroute", "p": 0.1}], "key 'bus.faults.0.direction': misroute"),
@@ -49,7 +49,7 @@ def test_parse_faults_errors_name_file_and_key(entries, message):
 
 def test_parse_faults_defaults():
     (s,) = parse_faults([{"kind": "ber", "ber": 0.01}], W)
-    assert s.directions == ("mosi", "miso") and s.cs == tuple(range(6))
+    assert s.directions == ("mosi", "miso") and s.cs == tuple(range(7))   # CS6: the IMU
 
 
 def test_ber_measured_inside_confidence_interval():
@@ -134,7 +134,7 @@ def test_truncate_drop_misroute():
     assert c.apply("mosi", 1, FRAME).cs == 4
     c = chain([{"kind": "misroute", "p": 1.0, "direction": "mosi"}])
     targets = {c.apply("mosi", 2, FRAME).cs for _ in range(200)}
-    assert targets == {0, 1, 3, 4, 5}
+    assert targets == {0, 1, 3, 4, 5, 6}                # any chip-select, the IMU's too
 
 
 def test_chain_applies_in_configured_order():
