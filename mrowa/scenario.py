@@ -5,7 +5,8 @@ A scenario has these top-level tables, each optional:
   [geometry]   overrides of mrowa/data/geometry.toml (body, leg, legs.N)
   [gait]       default step parameters and stage durations
   [cluster]    quantum_us
-  [master]     gait_tick_hz, k_ticks, max_step_mm, max_turn_deg
+  [master]     gait_tick_hz, k_ticks, max_step_mm, max_turn_deg, kp, kd, turn_kp,
+               turn_kd, watchdog_ms, imu (the IMU on CS6), levelling
   [[commands]] at_s and one of walk_mm (+ direction_deg), turn_deg, pose, stop; a walk
                or turn may name its gait (tripod, the default, or wave)
   [bus]        crc, bit_rate_hz, [[bus.faults]] (bus/faults.py)
@@ -24,8 +25,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mrowa import geometry as geometry_mod
-from mrowa.config import (Where, as_float, as_int, as_str, load_toml, reject_unknown, table,
-                          timed_choice)
+from mrowa.config import (Where, as_bool, as_float, as_int, as_str, load_toml, reject_unknown,
+                          table, timed_choice)
 from mrowa.firmware import gait
 from mrowa.firmware.master import walk
 
@@ -54,6 +55,8 @@ class MasterConfig:
     kd: float = 3.0
     turn_kp: float = 12.0              # ... and while turning (firmware/master/central.py)
     turn_kd: float = 3.0
+    imu: bool = True                   # the localisation module on CS6 (docs/imu.md)
+    levelling: bool = True             # level the body on the IMU's attitude
 
 
 @dataclass(frozen=True)
@@ -101,7 +104,7 @@ def _cluster(t: dict[str, Any], where: Where) -> ClusterConfig:
 
 def _master(t: dict[str, Any], where: Where, g: GaitConfig) -> MasterConfig:
     reject_unknown(t, {"gait_tick_hz", "k_ticks", "max_step_mm", "max_turn_deg", "watchdog_ms",
-                       "kp", "kd", "turn_kp", "turn_kd"}, where)
+                       "kp", "kd", "turn_kp", "turn_kd", "imu", "levelling"}, where)
     hz = as_float(t.get("gait_tick_hz", 50.0), where / "gait_tick_hz", lo=1.0, hi=1000.0)
     tick_ns = int(round(1e9 / hz))            # the tick period, rounded to whole ns
     k = as_int(t.get("k_ticks", 10), where / "k_ticks", lo=1, hi=1000)
@@ -115,7 +118,11 @@ def _master(t: dict[str, Any], where: Where, g: GaitConfig) -> MasterConfig:
     kd = as_float(t.get("kd", 3.0), where / "kd", lo=0.0, hi=127.99)
     tkp = as_float(t.get("turn_kp", 12.0), where / "turn_kp", lo=0.0, hi=127.99)
     tkd = as_float(t.get("turn_kd", 3.0), where / "turn_kd", lo=0.0, hi=127.99)
-    return MasterConfig(tick_ns, k, limits, wd, kp, kd, tkp, tkd)
+    imu = as_bool(t.get("imu", True), where / "imu")
+    levelling = as_bool(t.get("levelling", True), where / "levelling")
+    if levelling and not imu:
+        raise (where / "levelling").error("levelling needs the IMU: set imu = true, or levelling = false")
+    return MasterConfig(tick_ns, k, limits, wd, kp, kd, tkp, tkd, imu, levelling)
 
 
 def _bus(t: dict[str, Any], where: Where) -> BusConfig:

@@ -56,13 +56,18 @@ class Feature:
             cx, cy = self.center_mm
             inside = (np.abs(x - cx) <= self.size_mm[0] / 2) & (np.abs(y - cy) <= self.size_mm[1] / 2)
             return np.where(inside, self.height_mm, 0.0)
-        axis = x if self.direction[1] == "x" else y
-        s = axis if self.direction[0] == "+" else -axis
+        s = self.along(x, y)
         if self.kind == "step":
             return np.where(s >= self.start_mm, self.height_mm, 0.0)
         # ramp
         run = np.clip(s - self.start_mm, 0.0, self.length_mm)
         return run * math.tan(math.radians(self.slope_deg))
+
+
+    def along(self, x, y):
+        """A step's or ramp's coordinate s along its direction (its edge at start_mm)."""
+        axis = x if self.direction[1] == "x" else y
+        return axis if self.direction[0] == "+" else -axis
 
 
 @dataclass(frozen=True)
@@ -112,6 +117,32 @@ class Terrain:
         for f in self.features:
             h = h + f.height_mm_at(x, y)
         return float(h) if h.ndim == 0 else h
+
+    def over_ramp(self, x_mm: float, y_mm: float) -> bool:
+        """(x, y) is over a ramp or past its start (its rise, or the plateau it leads to)."""
+        return any(f.kind == "ramp" and f.along(x_mm, y_mm) >= f.start_mm for f in self.features)
+
+    def edge_mask(self, x_mm, y_mm, half_width_mm: float, reach_mm: float) -> np.ndarray:
+        """For square cells centred at (x, y) of the given half width: True where a foot of
+        radius `reach_mm` standing in the cell can touch a step's or box's edge — the
+        height field's band that smooths it, one terrain cell on the low side. There the
+        ground under a foot is not one height ("cells straddling the step's edge")."""
+        x, y = np.broadcast_arrays(np.asarray(x_mm, dtype=float), np.asarray(y_mm, dtype=float))
+        out = np.zeros(x.shape, dtype=bool)
+        w = half_width_mm + reach_mm
+        c = self.cell_mm
+        for f in self.features:
+            if f.kind == "step":
+                s = f.along(x, y)
+                lo, hi = (f.start_mm - c, f.start_mm) if f.height_mm >= 0 else (f.start_mm, f.start_mm + c)
+                out |= (s + w >= lo) & (s - w <= hi)
+            elif f.kind == "box":
+                cx, cy = f.center_mm
+                hx, hy = f.size_mm[0] / 2, f.size_mm[1] / 2
+                near_x = (np.abs(np.abs(x - cx) - hx) <= w + c) & (np.abs(y - cy) <= hy + w + c)
+                near_y = (np.abs(np.abs(y - cy) - hy) <= w + c) & (np.abs(x - cx) <= hx + w + c)
+                out |= near_x | near_y
+        return out
 
     def contains(self, x_mm: float, y_mm: float) -> bool:
         return (self.x_range_mm[0] <= x_mm <= self.x_range_mm[1]

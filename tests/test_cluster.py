@@ -169,10 +169,13 @@ def test_crc_none_lets_corrupted_targets_reach_the_joints_default_crc_does_not(s
     code_d, dflt, err2 = mrowa_run(short_walk, "--ber", "1e-3", "--seed", "5")
     assert none is not None, err
     assert dflt is not None, err2
+    def legs_escaped(r):
+        return sum(row[d]["corrupted_accepted"] for row in r["ledger"]["legs"] for d in ("mosi", "miso"))
+
     assert none["corrupted_commands_applied"] > 0
-    assert none["ledger"]["totals"]["corrupted_accepted"] > 0
+    assert legs_escaped(none) > 0
     assert dflt["corrupted_commands_applied"] == 0
-    assert dflt["ledger"]["totals"]["corrupted_accepted"] == 0
+    assert legs_escaped(dflt) == 0
     assert none["max_foot_error_mm"] > dflt["max_foot_error_mm"]
 
 

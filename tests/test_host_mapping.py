@@ -27,7 +27,10 @@ def test_default_scenario_map_within_5_mm(default_run):
     s = r.summary
     assert s["map_rmse_mm"] <= 5.0, s
     assert s["map_cells"] >= 40                 # flat floor and the step's approach
-    assert s["touchdowns"] > 90 and s["touchdowns_lost"] == 0
+    # every landing the master's footholds saw, and the six feet it starts on, reach the
+    # host as touchdowns, and none is lost on the way
+    assert s["touchdowns"] >= len(r.master.unit.footholds.touchdowns) + 6
+    assert s["touchdowns_lost"] == 0
     assert s["master_rx_dropped"] == 0 and s["host_rx_dropped"] == 0
     for name in ("map.png", "map_error.png", "map.npy"):
         assert (out / name).stat().st_size > 0

@@ -12,9 +12,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from mrowa.firmware import kinematics
 from mrowa.firmware.master import walk
+from mrowa.firmware.master.attitude import Attitude
 from mrowa.firmware.master.error_policy import ErrorPolicy
 from mrowa.firmware.master.footholds import Footholds
+from mrowa.firmware.master.imu import IMU_CS, ImuDriver
+from mrowa.firmware.master.levelling import Levelling, to_level
 from mrowa.firmware.master.qspi import QspiQueue
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.codec import Codec
@@ -22,6 +28,10 @@ from mrowa.firmware.protocol.master import LegLink
 
 LEGS = (1, 2, 3, 4, 5, 6)
 STANDING, WALKING, HALTED, DONE = 0, 1, 2, 3
+G_MM_S2 = 9806.65
+ACCEL_WINDOW_NS = 20_000_000         # the half width of the IMU's filter window ...
+ACCEL_WINDOW_LAG_NS = 19_000_000     # ... and its centre before the read (imu.ImuSettings)
+PLAN_MEMORY_NS = 100_000_000         # the plan is kept this far back (the IMU's window)
 
 
 @dataclass(frozen=True)
@@ -41,6 +51,12 @@ class MasterSettings:
     turn_kd: float = 3.0
     # a lift waits at most this long for the lowering tripod to stand (gait.LegMove)
     max_touchdown_wait_ns: int = 300_000_000
+    # the localisation module (docs/imu.md): read on CS6 every tick when fitted; the
+    # body levelled on its attitude; the first command waits at most this long for the
+    # IMU's start-up calibration
+    imu_fitted: bool = True
+    levelling: bool = True
+    max_calibration_wait_ns: int = 1_000_000_000
 
 
 class CentralUnit:
@@ -63,6 +79,13 @@ class CentralUnit:
         self._gains = {leg: (settings.kp, settings.kd) for leg in LEGS}
         self._gains_sent = dict(self._gains)
         self._waited_ns = 0              # how long the lift about to start has waited
+        self.imu = ImuDriver() if settings.imu_fitted else None
+        self.attitude = Attitude()
+        self.levelling = Levelling(enabled=settings.levelling)
+        if settings.levelling:          # the footholds in the level frame (levelling.py)
+            self.footholds.to_plan = self._body_to_level
+        self._reading_t: int | None = None
+        self._calibration_wait_ns = 0
 
     def _startup(self, leg: int):
         """Until a leg reports its torque on, it gets the start-up commands instead of
@@ -78,6 +101,15 @@ class CentralUnit:
         if k == 1:
             return C.SetGains(self.settings.kp, self.settings.kd)
         return C.TorqueEnable()
+
+    def on_frames(self, frames: list[tuple[int, int, bytes]]) -> list[bool]:
+        """The MISO frames the last boundary clocked in (transfer time, chip-select,
+        bytes), in order; one verdict each. The IMU's are judged together (imu.py)."""
+        imu_frames = [(t, f) for t, cs, f in frames if cs == IMU_CS]
+        imu_verdicts = iter(self.imu.judge(imu_frames) if self.imu is not None and imu_frames
+                            else [False] * len(imu_frames))
+        return [next(imu_verdicts) if cs == IMU_CS else self.on_miso(cs, f)
+                for _t, cs, f in frames]
 
     def on_miso(self, cs: int, frame: bytes) -> bool:
         """One MISO frame clocked in with our frame to chip-select `cs`. Returns whether
@@ -142,9 +174,75 @@ class CentralUnit:
             self.next_tick_ns += self.settings.gait_tick_ns
         return self.qspi.take()
 
+    def _attitude_tick(self, t_ns: int) -> bool:
+        """The IMU's newest reading into the attitude estimate (or, standing at the start,
+        into its calibration); True while the walk must wait for the calibration."""
+        imu = self.imu
+        if imu is None or not imu.fitted:
+            return False
+        r = imu.reading
+        fresh = r is not None and r.t_ns != self._reading_t
+        if fresh:
+            self._reading_t = r.t_ns
+        if self.attitude.valid:
+            if fresh:
+                self.attitude.update(r, self._planned_body_accel_g(r.t_ns))
+            return False
+        # not yet calibrated: the robot stands on its start until the first command
+        if fresh:
+            self.attitude.calibrate(r, self._standing_up())
+        due = self.planner.pending and self.planner.pending[0].at_ns <= t_ns
+        if not due:
+            return False
+        if self.attitude.calibrated_enough and self.attitude.finish_calibration():
+            return False
+        self._calibration_wait_ns += self.settings.gait_tick_ns
+        return self._calibration_wait_ns <= self.settings.max_calibration_wait_ns
+
+    def _planned_body_accel_g(self, t_read_ns: int):
+        """The body's acceleration (O_R, g) the walk plan makes around what a reading
+        saw: the part's Bartlett window (2 × 16 samples at 819.2/s) averages ±19.5 ms
+        about 18 ms before the read, as the plan's second difference over ±20 ms does.
+        Subtracted from the accelerometer, it leaves gravity (docs/imu.md)."""
+        a = self.planner.stance_acceleration_mm_s2(t_read_ns - ACCEL_WINDOW_LAG_NS, ACCEL_WINDOW_NS)
+        if a is None:
+            return None
+        return tuple(-a / G_MM_S2)
+
+    def _standing_up(self):
+        """The unit normal of the plane through the six standing feet, in O_R, from the
+        measured joints (None unless all six report their switch closed)."""
+        if len(self.last_status) < 6:
+            return None
+        pts = []
+        for leg, st in sorted(self.last_status.items()):
+            if not st.flags & C.Flag.FOOT_CONTACT:
+                return None
+            g = self.planner.legs[leg - 1]
+            pts.append(kinematics.leg_to_robot(g, kinematics.fk(g, np.radians(np.asarray(st.q_cdeg) / 100.0))))
+        p = np.array(pts)
+        _u, _s, vt = np.linalg.svd(p - p.mean(axis=0))
+        n = vt[2] if vt[2][2] > 0 else -vt[2]
+        return (float(n[0]), float(n[1]), float(n[2]))
+
+    def _body_to_level(self, leg_geom, p_body):
+        if not self.attitude.valid:
+            return p_body
+        roll, pitch, _ = self.attitude.rpy()
+        return to_level(leg_geom, p_body, roll, pitch)
+
+    def attitude_rpy(self) -> tuple[float, float, float] | None:
+        """The attitude estimate (roll, pitch, unwrapped yaw, rad), or None without one."""
+        if not self.attitude.valid:
+            return None
+        roll, pitch, _yaw = self.attitude.rpy()
+        return roll, pitch, self.attitude.yaw_unwrapped
+
     def _tick(self, t_ns: int) -> None:
         self.ticks += 1
-        self.planner.update(t_ns)
+        waiting = self._attitude_tick(t_ns)
+        if not waiting:
+            self.planner.update(t_ns)
         if self.state != HALTED:
             self.state = DONE if self.planner.idle and t_ns >= self.planner.busy_until_ns else (
                 STANDING if self.planner.active is None else WALKING)
@@ -155,6 +253,16 @@ class CentralUnit:
         held = self.state != HALTED and self._hold_for_touchdown(t_ns + ahead_ns)
         if not held:
             self.footholds.tick()
+        posing = self.planner.active is not None and self.planner.active.kind == walk.POSE
+        if self.attitude.valid and self.state != HALTED and not posing:
+            # (a pose command's own move sets the body's new pose; the loop holds meanwhile)
+            roll, pitch, _ = self.attitude.rpy()
+            want = self.planner.pose
+            self.levelling.update(self.settings.gait_tick_ns * 1e-9, roll, pitch,
+                                  want.roll_rad, want.pitch_rad)
+        if self.imu is not None:
+            for frame in self.imu.queue(t_ns):     # the IMU's queue runs first (docs/imu.md)
+                self.qspi.push(IMU_CS, frame)
         turning = self.planner.active is not None and self.planner.active.kind == walk.TURN
         gains = ((self.settings.turn_kp, self.settings.turn_kd) if turning
                  else (self.settings.kp, self.settings.kd))
@@ -171,6 +279,8 @@ class CentralUnit:
                 if self.state != HALTED:
                     p = self.footholds.adjust(leg, p, seg, self.planner.progress(seg, t_target),
                                               t_target)
+                    p = self.footholds.reachable(leg, self.levelling.to_body(
+                        self.planner.legs[leg - 1], p), p)
                 cmd = C.FootTarget(float(p[0]), float(p[1]), float(p[2]), move_ms)
             self.qspi.push(leg - 1, self.links[leg].request(cmd))
-        self.planner.prune(t_ns)
+        self.planner.prune(t_ns - PLAN_MEMORY_NS)

@@ -11,6 +11,7 @@ how much higher (+) or lower (−) its last foothold was than the plan expected,
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -23,7 +24,8 @@ class Footholds:
     legs: list                                   # LegGeometry per leg, legs[i - 1] is leg i
     search_mm: float = 0.0                       # how far below the plan a foot looks for ground
                                                  # (0: the default course only steps up)
-    body_rate_mm: float = 0.5                    # body lift change per gait tick, at most
+    body_rate_mm: float = 0.1                    # body lift change per gait tick, at most
+                                                 # (5 mm/s; the ramp needs ~2.3: docs/imu.md)
     deadband_mm: float = 0.0                     # a foothold this close to the last is the same
     reach_mm_per_s: float = 50.0                 # a foot still not down when its lowering ends
     reach_max_mm: float = 12.0                   # reaches on, this fast and this far
@@ -36,6 +38,8 @@ class Footholds:
     _switch_seen: list = field(default_factory=lambda: [False] * 6)   # it has ever closed
     _reach: np.ndarray = field(default_factory=lambda: np.zeros(6))   # how far it reached on
     touchdowns: list = field(default_factory=list)               # (leg, z in O_i) as they happen
+    # a measured foot (O_i) in the plan's frame: with levelling, turned level by the IMU
+    to_plan: Callable = field(default=lambda leg, p: p)
 
     def on_status(self, leg: int, status: C.Status) -> None:
         """A leg's status (its pipelined answer): the foot switch and the joint angles
@@ -51,7 +55,7 @@ class Footholds:
         if seg is None or not self._searching[i] or not self._left_ground[i]:
             return
         q = [v / 100.0 for v in status.q_cdeg]
-        z = float(kinematics.fk(self.legs[i], np.radians(q))[2])
+        z = float(self.to_plan(self.legs[i], kinematics.fk(self.legs[i], np.radians(q)))[2])
         offset = z - seg.b[2] + self.body_lift_mm
         # the leg stops a landing foot at its switch (P5.3.2), so the touchdown is where
         # it stands: a foot held to an older, higher foothold would stand off the ground
@@ -92,11 +96,12 @@ class Footholds:
                 self._reach[i] = min(self.reach_max_mm, (t_ns - seg.t1) * 1e-9 * self.reach_mm_per_s)
             z -= self.search_mm * u + self._reach[i]
         target = np.array([p_plan[0], p_plan[1], z])
-        return self._reachable(i, target, p_plan)
+        return self.reachable(leg, target, p_plan)
 
-    def _reachable(self, i: int, target: np.ndarray, p_plan: np.ndarray) -> np.ndarray:
-        """Never send what the leg cannot take: pull z back toward the plan until IK
-        accepts it (the plan itself is always reachable)."""
+    def reachable(self, leg: int, target: np.ndarray, p_plan: np.ndarray) -> np.ndarray:
+        """Never send what the leg cannot take: pull the target back toward `p_plan`
+        (which the leg can reach) until IK accepts it."""
+        i = leg - 1
         try:
             kinematics.ik(self.legs[i], target)
             return target

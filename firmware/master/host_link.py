@@ -38,7 +38,6 @@ class HostLinkSettings:
     telemetry_every_ns: int = 100_000_000      # 10 Hz: ~100 bytes, <10 % of 115200 baud
     heartbeat_timeout_ns: int = 1_500_000_000  # drive mode only
     drive_steps: int = 2                       # steps per drive chunk (one gait cycle)
-    stance_ahead_ns: int = 40_000_000          # the foot targets' lead: two gait ticks (central.py)
 
 
 @dataclass
@@ -87,7 +86,10 @@ class HostLink:
 
     # -- the gait tick --------------------------------------------------------------
     def tick(self, t_ns: int, state: int, statuses: Mapping[int, C.Status],
-             planner: walk.WalkPlanner, miso_bad: Mapping[int, int] | None = None) -> None:
+             planner: walk.WalkPlanner, miso_bad: Mapping[int, int] | None = None,
+             attitude: tuple[float, float, float] | None = None) -> None:
+        """attitude: the IMU's estimate (roll, pitch, yaw rad) if the master has one; its
+        roll and pitch go into the odometry (H6.1)."""
         self._t_ns = t_ns
         for _seq, cmd in self.inbox:
             self._apply(t_ns, cmd, planner)
@@ -97,12 +99,15 @@ class HostLink:
         for leg, st in statuses.items():
             q = np.radians(np.asarray(st.q_cdeg, dtype=float) / 100.0)
             feet[leg] = (bool(st.flags & C.Flag.FOOT_CONTACT), self.odometry.foot_in_body(leg, q))
-        # the legs the targets already sent hold on the ground (they run `stance_ahead_ns`
-        # ahead of the tick: a lift leaves as soon as it is commanded)
+        # the legs the gait held on the ground when the statuses were measured: they are
+        # two ticks old, and the leg was then on its way to the target for now (sent two
+        # ticks ahead), so a leg planned on the ground now stood then, unloading or not.
+        # (Dropping an old tripod the tick before its lift, as its switches open under
+        # the new tripod's landing, left no anchored foot to place the new ones from.)
         stance = {leg for leg in statuses
-                  if planner.segment(leg, t_ns + self.settings.stance_ahead_ns).phase
-                  in gait.ON_GROUND}
-        for td in self.odometry.update(t_ns, feet, stance):
+                  if planner.segment(leg, t_ns).phase in gait.ON_GROUND}
+        tilt = None if attitude is None else (attitude[0], attitude[1])
+        for td in self.odometry.update(t_ns, feet, stance, tilt):
             self._send(M.TOUCHDOWN, M.pack_touchdown(M.TouchdownEvent(
                 t_ns // 1_000_000, td.leg, td.pose_ok, td.foot_mm, self.touchdowns)))
             self.touchdowns += 1

@@ -1,12 +1,15 @@
-"""The master's own pose estimate: leg odometry from the feet on the ground.
+"""The master's own pose estimate: leg odometry from the feet on the ground, with the
+IMU's roll and pitch when the master has them.
 
 A foot in stance stays put on the ground (the world's truth: a stance foot's centre moves
 < 0.3 mm), so every foot that touches down is *anchored* at its position in the odometry
 frame, computed from the current body pose and the FK of its measured joint angles. Each
-gait tick the body pose is re-fitted to the anchored feet still down: a rigid 3-D fit
-(Kabsch) with three or more, yaw and translation with two (roll and pitch held), the
-translation alone with one, nothing with none. An anchored foot whose residual exceeds
-`slip_mm` has slipped (a foot on a step's edge) and is re-anchored where it is now.
+gait tick the body pose is re-fitted to the anchored feet still down. With the IMU's
+attitude (firmware/master/attitude.py) roll and pitch are the IMU's and the feet fix yaw
+and translation (two or more feet; the translation alone with one). Without it: a rigid
+3-D fit (Kabsch) with three or more, yaw and translation with two (roll and pitch held),
+the translation alone with one, nothing with none. An anchored foot whose residual
+exceeds `slip_mm` has slipped (a foot on a step's edge) and is re-anchored where it is now.
 
 The odometry frame is the robot's start: origin below the body at the start on the
 ground the feet stand on (the start is assumed level), +Y the body's forward. Only the
@@ -68,6 +71,10 @@ class LegOdometry:
     yaw_unwrapped: float = 0.0
     started: bool = False
     anchors: dict[int, np.ndarray] = field(default_factory=dict)
+    # feet anchored while no loaded, settled foot fixed the pose (with the IMU's tilt):
+    # leg -> touchdown time; confirmed (re-anchored) or promoted later, reported then
+    provisional: dict[int, int] = field(default_factory=dict)
+
     touchdowns: int = 0
     quality: int = 0                 # feet the last fit used: 3+ is a full fit
     # Fewer than three feet fix the pose only in part: a body that rolls about the line
@@ -94,23 +101,30 @@ class LegOdometry:
                 self.yaw_unwrapped)
 
     def update(self, t_ns: int, feet: Mapping[int, tuple[bool, np.ndarray]],
-               stance: Collection[int] = ()) -> list[Touchdown]:
+               stance: Collection[int] = (),
+               tilt: tuple[float, float] | None = None) -> list[Touchdown]:
         """One gait tick: leg -> (foot contact, foot in O_R mm). Returns new touchdowns.
 
         `stance`: the legs the gait holds on the ground. An anchored foot of one of them
         stays anchored while its switch opens: with five or six feet down, a foot that
         carries next to nothing opens its switch for a tick or two without moving, and
         re-anchoring it at a pose fitted from fewer feet ratchets that pose's error into
-        the map (docs/host-link.md)."""
+        the map (docs/host-link.md). `tilt`: the IMU's (roll, pitch), rad, when known."""
         down = {leg: p for leg, (c, p) in feet.items()
                 if c or (leg in stance and leg in self.anchors)}
         if not self.started:
             if len(down) < 3:
                 return []
-            # start level, the feet's ground at height 0
-            self.t = np.array([0.0, 0.0, self.foot_radius_mm - np.mean([p[2] for p in down.values()])])
+            # start on the feet's ground at height 0 (level, or as the IMU has it)
+            if tilt is not None:
+                self.r = rot_zxy(0.0, tilt[1], tilt[0])
+            self.t = np.array([0.0, 0.0, self.foot_radius_mm - np.mean(
+                [(self.r @ p)[2] for p in down.values()])])
             self.started = True
+        out = []
         for leg in [k for k in self.anchors if k not in down]:
+            if leg in self.provisional:      # it lifts unconfirmed: report it as it stood
+                out.append(self._touchdown(self.provisional.pop(leg), leg))
             del self.anchors[leg]            # lifted
         held = self._consistent(sorted(k for k in down if k in self.anchors), down)
         self.quality = len(held)
@@ -119,23 +133,45 @@ class LegOdometry:
         # be sliding: on the ramp stance feet creep 2-8 mm downhill)
         pressed = sum(1 for k in held if feet[k][0])
         self.blind_ticks = self.blind_ticks + 1 if pressed < 3 else 0
-        if self.blind_ticks > self.max_blind_ticks:
+        if tilt is None and self.blind_ticks > self.max_blind_ticks:
             self.pose_ok = False             # latched: nothing absolute brings it back
-        self._fit(held, down)
+        firm = []
+        if tilt is not None:
+            # The settled feet pressing their switches fix the pose. An anchored foot held
+            # through an open switch sits out (it may be floating: a landing tripod lifts
+            # the body and the old tripod with it by up to ~0.6 mm). A tripod that lands
+            # while the old one floats is anchored provisionally; once an old foot presses
+            # again the new ones are re-anchored from it, or, if none does before the old
+            # tripod lifts, they stand as they are (docs/host-link.md H6.1).
+            pressed_held = [k for k in held if feet[k][0]]
+            firm = [k for k in pressed_held if k not in self.provisional]
+            self._fit_tilted(firm or pressed_held or held, down, tilt)
+            for leg in [k for k in pressed_held if k in self.provisional]:
+                if firm or not any(k not in self.provisional for k in self.anchors):
+                    if firm:
+                        self.anchors[leg] = self.r @ down[leg] + self.t
+                    out.append(self._touchdown(self.provisional.pop(leg), leg))
+        else:
+            self._fit(held, down)
         for leg in held:                     # a slipped foot is anchored anew
             if np.linalg.norm(self.r @ down[leg] + self.t - self.anchors[leg]) > self.slip_mm:
                 self.anchors[leg] = self.r @ down[leg] + self.t
-        out = []
         for leg in sorted(down):
             if leg not in self.anchors:
-                a = self.r @ down[leg] + self.t
-                self.anchors[leg] = a
+                self.anchors[leg] = self.r @ down[leg] + self.t
                 self.touchdowns += 1
-                out.append(Touchdown(t_ns, leg, (float(a[0]), float(a[1]), float(a[2])),
-                                     self.pose_ok))
-                if abs(a[2] - self.foot_radius_mm) > self.level_tol_mm:
+                if tilt is not None and not firm:
+                    self.provisional[leg] = t_ns
+                    continue
+                out.append(self._touchdown(t_ns, leg))
+                a = self.anchors[leg]
+                if tilt is None and abs(a[2] - self.foot_radius_mm) > self.level_tol_mm:
                     self.pose_ok = False     # latched, as for a stumble
         return out
+
+    def _touchdown(self, t_ns: int, leg: int) -> Touchdown:
+        a = self.anchors[leg]
+        return Touchdown(t_ns, leg, (float(a[0]), float(a[1]), float(a[2])), self.pose_ok)
 
     def _consistent(self, held: list[int], down: Mapping[int, np.ndarray]) -> list[int]:
         """Drop, and re-anchor later, the feet that moved on the ground: a rigid body keeps
@@ -158,6 +194,28 @@ class LegOdometry:
             del self.anchors[worst]              # re-anchored after the fit
             held = [k for k in held if k != worst]
         return held
+
+    def _fit_tilted(self, held: list[int], down: Mapping[int, np.ndarray],
+                    tilt: tuple[float, float]) -> None:
+        """Roll and pitch from the IMU; yaw and the translation fitted to the held feet
+        (a planar Kabsch fit of the tilted feet's ground plan on their anchors)."""
+        _yaw_before = rpy_of(self.r)[2]
+        tilt_r = rot_zxy(0.0, tilt[1], tilt[0])
+        if not held:
+            self.r = rot_zxy(_yaw_before, tilt[1], tilt[0])
+            return
+        p = np.array([down[k] for k in held]) @ tilt_r.T
+        a = np.array([self.anchors[k] for k in held])
+        if len(held) >= 2:
+            cp, ca = p[:, :2].mean(axis=0), a[:, :2].mean(axis=0)
+            h = (p[:, :2] - cp).T @ (a[:, :2] - ca)
+            yaw = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
+        else:
+            yaw = _yaw_before
+        self.r = rot_zxy(yaw, 0.0, 0.0) @ tilt_r
+        self.t = (a - np.array([down[k] for k in held]) @ self.r.T).mean(axis=0)
+        d = yaw - _yaw_before
+        self.yaw_unwrapped += (d + math.pi) % (2 * math.pi) - math.pi
 
     def _fit(self, held: list[int], down: Mapping[int, np.ndarray]) -> None:
         if not held:

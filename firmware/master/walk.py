@@ -237,6 +237,30 @@ class WalkPlanner:
             return seg.b, seg.phase
         return seg.a + (seg.b - seg.a) * self.progress(seg, t_ns), seg.phase
 
+    def stance_acceleration_mm_s2(self, t_ns: int, h_ns: int) -> np.ndarray | None:
+        """The planned acceleration (O_R, mm/s²) of the feet standing over [t - h, t + h],
+        by the second difference (p(t+h) - 2 p(t) + p(t-h)) / h²: a triangular average of
+        the acceleration over ±h. The stance feet stand still on the ground, so the body
+        accelerates the other way. None if no foot stands throughout."""
+        acc = np.zeros(3)
+        n = 0
+        for i, leg in enumerate(self.legs):
+            ps = []
+            for tt in (t_ns - h_ns, t_ns, t_ns + h_ns):
+                seg = self.segment(i + 1, tt)
+                if seg.phase not in gait.ON_GROUND or seg.lowering:
+                    break
+                ps.append(self.target(i + 1, tt)[0])
+            else:
+                d = ps[0] - 2.0 * ps[1] + ps[2]
+                if leg.rot_z_pi:                   # O_i -> O_R turns x, y over (Eq. (1))
+                    d = d * (-1.0, -1.0, 1.0)
+                acc += d
+                n += 1
+        if not n:
+            return None
+        return acc / n / (h_ns * 1e-9) ** 2
+
     def prune(self, t_ns: int) -> None:
         """Forget segments that ended before t_ns (keeps lookups short on long runs)."""
         for segs in self.segments:

@@ -21,7 +21,8 @@ def build(opts: RunOptions) -> CentralUnit:
     planner = walk.WalkPlanner(sc.geometry.legs, sc.gait.timing, sc.commands, sc.master.limits)
     settings = MasterSettings(gait_tick_ns=sc.master.gait_tick_ns, k_ticks=sc.master.k_ticks,
                               watchdog_ms=sc.master.watchdog_ms, kp=sc.master.kp, kd=sc.master.kd,
-                              turn_kp=sc.master.turn_kp, turn_kd=sc.master.turn_kd)
+                              turn_kp=sc.master.turn_kp, turn_kd=sc.master.turn_kd,
+                              imu_fitted=sc.master.imu, levelling=sc.master.levelling)
     return CentralUnit(planner, setup.codec, settings)
 
 
@@ -55,9 +56,9 @@ class MasterNode:
         link = self.link
         if link is not None and a.uart:
             link.on_rx(a.uart)
-        verdicts = [u.on_miso(cs, frame) for _t, cs, frame in a.frames]
+        verdicts = u.on_frames(a.frames)
         for (_t, cs, _f), ok in zip(a.frames, verdicts):
-            if not ok and 0 <= cs < 6:
+            if not ok and 0 <= cs < 6:           # the legs' (the IMU's: docs/imu.md)
                 self.miso_bad[cs + 1] += 1
         ticks = u.ticks
         transfers = u.advance(self.t_ns, a.t_end_ns)
@@ -66,13 +67,13 @@ class MasterNode:
         if link is not None:
             if u.ticks != ticks:
                 link.tick(u.next_tick_ns - u.settings.gait_tick_ns, u.state, u.last_status,
-                          u.planner, self.miso_bad)
+                          u.planner, self.miso_bad, u.attitude_rpy())
             tx = link.take_tx()
             if self.interactive and state == nodelink.MASTER_DONE:
                 state = nodelink.MASTER_STANDING
         return nodelink.pack_done_master(nodelink.DoneMaster(
             state, u.failed_leg, u.planner.commanded_mm_rad, verdicts, transfers,
-            u.next_tick_ns, tx))
+            u.next_tick_ns, tx, u.attitude_rpy()))
 
 
 def main(argv: list[str] | None = None) -> int:

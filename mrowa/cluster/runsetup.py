@@ -16,9 +16,15 @@ import numpy as np
 from mrowa.bus import faults as faults_mod
 from mrowa.cluster.options import RunOptions
 from mrowa.firmware import kinematics
+from mrowa.firmware.master.imu import IMU_CS
+from mrowa.firmware.protocol import adis16405
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.codec import Codec, FrameError
 from mrowa.scenario import Scenario
+
+# the master's QSPI runs the IMU's queue in the part's mode and at its burst rate
+# (docs/protocol.md P1.1): chip-select -> (SPI mode, highest bit rate)
+CS_MODES = {IMU_CS: (adis16405.SPI_MODE, adis16405.MAX_BURST_SCLK_HZ)}
 
 
 @dataclass
@@ -42,6 +48,16 @@ class RunSetup:
         w.reset(sc.initial_pose)
         return w
 
+    def imu(self, world, wire):
+        """The ADIS16405 on CS6, sampling the world's truth at its site (None when the
+        scenario fits no IMU)."""
+        if not self.scenario.master.imu:
+            return None
+        from mrowa.plant.imu.adis16405 import Adis16405
+        part = Adis16405(world.imu_truth, self.seed, bit_rate_hz=wire.rate_of(IMU_CS))
+        wire.attach(IMU_CS, part)
+        return part
+
     def tracers(self) -> list:
         if not self.opts.out_dir:
             return []
@@ -55,6 +71,8 @@ class RunSetup:
     def note_sent(self, cs: int, mosi: bytes, t_ns: int) -> None:
         """The master's intention: the foot target it sent to a leg (decoded from the
         bytes it put on the wire, before any fault), due move_ms after the transfer."""
+        if cs == IMU_CS:
+            return
         try:
             req = self.codec.decode_request(cs + 1, mosi)
         except FrameError:
@@ -78,7 +96,7 @@ class RunSetup:
         return out
 
     def summary(self, world, wire, ledger, stats, t_ns: int, problems: list[str],
-                commanded, legs, wall0: float) -> dict:
+                commanded, legs, wall0: float, imu=None) -> dict:
         sc = self.scenario
         last = stats.samples[-1][1] if stats.samples else world.ground_truth()
         start = stats.t0_body if stats.t0_body is not None else last.body_position_mm[:2]
@@ -99,9 +117,16 @@ class RunSetup:
                 row[direction] = {names[k]: int(got.get(k, 0)) for k in names}
                 row[direction]["frames"] = int(got.get("frames", 0))
             ledger_json["legs"].append(row)
+        if imu is not None:                    # CS6 is booked as "leg 7" by the wire
+            row = {}
+            for direction in ("mosi", "miso"):
+                got = totals.get(f"leg {IMU_CS + 1}", {}).get(direction, {})
+                row[direction] = {names[k]: int(got.get(k, 0)) for k in names}
+                row[direction]["frames"] = int(got.get("frames", 0))
+            ledger_json["imu"] = row
         ledger_json["totals"] = {names[k]: int(totals["all"].get(k, 0)) for k in names}
         ledger_json["totals"]["frames"] = int(totals["all"]["frames"])
-        ledger_json["reasons"] = {f"leg {leg} {d_}: {why}": n
+        ledger_json["reasons"] = {f"{'imu' if leg == IMU_CS + 1 else f'leg {leg}'} {d_}: {why}": n
                                   for (leg, d_, why), n in sorted(ledger.reasons.items())}
         escaped_mosi = sum(r["mosi"]["corrupted_accepted"] for r in ledger_json["legs"])
         h = hashlib.sha256()
@@ -112,7 +137,7 @@ class RunSetup:
         if self.opts.out_dir:
             files = self.write_outputs(world, stats)
         n_err = stats.n_foot_error
-        return {
+        out = {
             "scenario": sc.name,
             "seed": self.seed,
             "crc": self.crc_name,
@@ -141,6 +166,8 @@ class RunSetup:
             "files": files,
             "digest": h.hexdigest(),
         }
+        out.update(attitude_summary(stats, imu))
+        return out
 
     def write_outputs(self, world, stats) -> dict[str, str]:
         from mrowa.plant.world import GroundTruthLog
@@ -168,6 +195,24 @@ class RunSetup:
         return files
 
 
+def attitude_summary(stats, imu) -> dict:
+    """The master's attitude estimate against the world's truth, and the body's tilt
+    (docs/cluster.md, the summary)."""
+    err = np.array([e[1:] for e in stats.attitude_err]) if stats.attitude_err else np.zeros((0, 3))
+    out = {"body_tilt_max_deg": stats.tilt_max_deg,
+           "body_tilt_ramp_max_deg": stats.tilt_ramp_max_deg,
+           "attitude_rms_deg": None, "attitude_max_error_deg": None, "heading_rms_deg": None,
+           "attitude_ticks": int(len(err))}
+    if len(err):
+        rp = np.degrees(err[:, :2])
+        out["attitude_rms_deg"] = float(np.sqrt(np.mean(rp * rp)))
+        out["attitude_max_error_deg"] = float(np.abs(rp).max())
+        out["heading_rms_deg"] = float(np.sqrt(np.mean(np.degrees(err[:, 2]) ** 2)))
+    if imu is not None:
+        out["imu"] = dict(imu.stats)
+    return out
+
+
 def build(opts: RunOptions) -> RunSetup:
     sc = opts.scenario()
     seed = opts.seed if opts.seed is not None else sc.seed
@@ -177,7 +222,7 @@ def build(opts: RunOptions) -> RunSetup:
     frame_len = len(codec.encode_request(1, 0, C.Nop()))
     specs = list(sc.bus.faults)
     if opts.ber:
-        specs.append(faults_mod.FaultSpec("ber", ("mosi", "miso"), tuple(range(6)),
+        specs.append(faults_mod.FaultSpec("ber", ("mosi", "miso"), tuple(range(faults_mod.CS_COUNT)),
                                           {"ber": opts.ber}, name="cli-ber"))
     chain = faults_mod.FaultChain(specs, seed)
     return RunSetup(opts, sc, seed, int(round(duration_s * 1e9)), crc_name, codec, frame_len,

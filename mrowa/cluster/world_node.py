@@ -28,7 +28,8 @@ from mrowa.errors import InputError
 from mrowa.host.world_side import WorldHost
 
 ACCEPT_TIMEOUT_S = 60.0
-FRAME_GAP_NS = 2_000            # CS high between two frames of the QSPI queue
+FRAME_GAP_NS = 2_000            # CS high between two frames of the QSPI queue ...
+IMU_GAP_NS = 10_000             # ... and after an IMU frame: the part's stall (docs/imu.md)
 HOLD_AFTER_HALT_NS = 500_000_000
 SETTLE_AFTER_DONE_NS = 1_000_000_000
 PROGRESS_EVERY_NS = 100_000_000
@@ -102,6 +103,11 @@ class Stats:
     sum_sq_foot_error: float = 0.0
     n_foot_error: int = 0
     samples: list = field(default_factory=list)
+    truth_rpy: dict = field(default_factory=dict)     # sample time -> (roll, pitch, yaw unwrapped)
+    attitude_err: list = field(default_factory=list)  # (t, roll, pitch, yaw error) rad
+    attitude_est: list = field(default_factory=list)  # (t, roll, pitch, yaw) the master's
+    tilt_max_deg: float = 0.0
+    tilt_ramp_max_deg: float | None = None
 
 
 def _accept_nodes(listener: socket.socket) -> tuple[socket.socket, dict[int, tuple[socket.socket, int]]]:
@@ -155,9 +161,11 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
         return d
 
     wire = SpiWire(setup.frame_len, bit_rate=setup.bit_rate, faults=setup.faults,
-                   ledger=ledger, codec=setup.codec, judge=judge_miso, tracers=tuple(tracers))
+                   ledger=ledger, codec=setup.codec, judge=judge_miso, tracers=tuple(tracers),
+                   cs_modes=runsetup.CS_MODES)
     for i, leg in legs.items():
         wire.attach(i - 1, leg)
+    imu = setup.imu(world, wire)             # the localisation module on CS6, if fitted
     if host is None:                         # the Bluetooth serial link (docs/host-link.md)
         host = WorldHost.build(opts, setup)
     uart_rx = b""                            # bytes for the master, kept while it idles
@@ -215,6 +223,8 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
                 for d, v in zip(master_waiting, dm.verdicts):
                     d.resolve(v, "" if v else "rejected by the master")
                 master_state, failed_leg, commanded = dm.state, dm.failed_leg, dm.commanded
+                if dm.attitude_rad is not None:
+                    _attitude(stats, dm.idle_until_ns - sc.master.gait_tick_ns, dm.attitude_rad)
                 master_idle_until = dm.idle_until_ns
                 transfers = dm.transfers
             c2 = clock()
@@ -259,6 +269,8 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
             # the run's last boundary: nobody would be advanced to receive them)
             c4 = clock()
             q, qd, contact = world.step_arrays(torque)
+            if imu is not None:
+                imu.flush(t_end)
             c5 = clock()
             t_x = t_end
             if t_end >= end_ns:
@@ -270,7 +282,7 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
                 setup.note_sent(cs, mosi, t_x)
                 r = wire.transfer(cs, mosi, t_x, cs_mask=mask)
                 master_inbox.append((r.t_ns, cs, r.miso))
-                t_x = r.end_ns + FRAME_GAP_NS
+                t_x = r.end_ns + (IMU_GAP_NS if cs == runsetup.IMU_CS else FRAME_GAP_NS)
             t = t_end
             c6 = clock()
             # ground truth, once per gait tick
@@ -320,7 +332,7 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
             d.resolve(False, "run ended")
     wire.finish()                     # closes the traces, checks the ledger invariant
     progress(t, end_ns)
-    result = setup.summary(world, wire, ledger, stats, t, problems, commanded, legs, wall0)
+    result = setup.summary(world, wire, ledger, stats, t, problems, commanded, legs, wall0, imu)
     host_result = host.finish(opts.out_dir)
     result["files"].update(host_result.pop("files", {}))
     result.update(host_result)
@@ -356,10 +368,16 @@ def _sample(world, stats: Stats, legs, q, t_ns: int, setup) -> None:
     if stats.last_yaw is not None:
         stats.yaw_unwrapped += (yaw - stats.last_yaw + math.pi) % (2 * math.pi) - math.pi
     stats.last_yaw = yaw
+    stats.truth_rpy[t_ns] = (float(gt.body_rpy_rad[0]), float(gt.body_rpy_rad[1]), stats.yaw_unwrapped)
+    if len(stats.truth_rpy) > 8:
+        del stats.truth_rpy[min(stats.truth_rpy)]
     stats.min_margin_mm = min(stats.min_margin_mm, gt.stability_margin_mm)
     stats.margin_ticks += 1
     stats.margin_ticks_below_zero += gt.stability_margin_mm < 0.0
     tilt = max(abs(math.degrees(gt.body_rpy_rad[0])), abs(math.degrees(gt.body_rpy_rad[1])))
+    stats.tilt_max_deg = max(stats.tilt_max_deg, tilt)
+    if setup.scenario.terrain.over_ramp(*gt.body_position_mm[:2]):
+        stats.tilt_ramp_max_deg = max(stats.tilt_ramp_max_deg or 0.0, tilt)
     fallen = gt.body_on_ground or tilt > FALL_TILT_DEG
     if fallen and not stats.fallen:
         stats.falls += 1
@@ -368,6 +386,15 @@ def _sample(world, stats: Stats, legs, q, t_ns: int, setup) -> None:
         stats.max_foot_error_mm = max(stats.max_foot_error_mm, e)
         stats.sum_sq_foot_error += e * e
         stats.n_foot_error += 1
+
+
+def _attitude(stats: Stats, t_ns: int, est) -> None:
+    """The master's estimate at its gait tick t_ns beside the world's truth then."""
+    truth = stats.truth_rpy.get(t_ns)
+    stats.attitude_est.append((t_ns, *est))
+    if truth is None:
+        return
+    stats.attitude_err.append((t_ns, est[0] - truth[0], est[1] - truth[1], est[2] - truth[2]))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -57,7 +57,7 @@ class MasterBench:
         self.verdicts: list[tuple[int, int, bool]] = []    # (tick, leg, endpoint accepted)
         self.tick = 0
         self.t_ns = 0
-        self._miso: list[tuple[int, bytes]] = []
+        self._miso: list[tuple[int, int, bytes]] = []     # (transfer time, cs, MISO)
 
     def run_ticks(self, n: int) -> None:
         end = self.tick + n
@@ -66,8 +66,7 @@ class MasterBench:
 
     def step(self) -> None:
         t_end = self.t_ns + QUANTUM_NS
-        for cs, miso in self._miso:             # what the last boundary clocked in
-            self.unit.on_miso(cs, miso)
+        self.unit.on_frames(self._miso)         # what the last boundary clocked in
         self._miso = []
         transfers = self.unit.advance(self.t_ns, t_end)
         for ep in self.endpoints.values():
@@ -82,13 +81,15 @@ class MasterBench:
         self.wire.faults = FaultChain(self.faults_by_tick.get(self.tick, []), self.seed)
         t_x = t_end
         for cs, mask, mosi in transfers:
-            self.sent.append(Sent(self.tick, t_x, cs + 1, self.codec.decode_request(cs + 1, mosi).command))
+            if cs < 6:               # (CS6 is the IMU's: no part on this bench, MISO idles)
+                self.sent.append(Sent(self.tick, t_x, cs + 1,
+                                      self.codec.decode_request(cs + 1, mosi).command))
             r = self.wire.transfer(cs, mosi, t_x, cs_mask=mask)
             for d in r.deliveries:
-                if d.to_cs == cs:
+                if d.to_cs == cs and cs < 6:
                     self.verdicts.append((self.tick, cs + 1, d.result in ("OK", "OK_SOME_LOST",
                                                                           "ESTOP_LATCHED")))
-            self._miso.append((cs, r.miso))
+            self._miso.append((r.t_ns, cs, r.miso))
             t_x = r.end_ns + FRAME_GAP_NS
         self.wire.faults = FaultChain()
 
