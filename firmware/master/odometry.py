@@ -66,6 +66,7 @@ class LegOdometry:
     legs: Sequence[LegGeometry]
     foot_radius_mm: float = 9.0
     slip_mm: float = 3.0
+    settle_ticks: int = 5           # a new foot is anchored this many ticks after it is down
     r: np.ndarray = field(default_factory=lambda: np.eye(3))
     t: np.ndarray = field(default_factory=lambda: np.zeros(3))
     yaw_unwrapped: float = 0.0
@@ -74,7 +75,8 @@ class LegOdometry:
     # feet anchored while no loaded, settled foot fixed the pose (with the IMU's tilt):
     # leg -> touchdown time; confirmed (re-anchored) or promoted later, reported then
     provisional: dict[int, int] = field(default_factory=dict)
-
+    floated: set[int] = field(default_factory=set)   # anchored feet whose switch has opened
+    settling: dict = field(default_factory=dict)     # leg -> (first down, where it stood)
     touchdowns: int = 0
     quality: int = 0                 # feet the last fit used: 3+ is a full fit
     # Fewer than three feet fix the pose only in part: a body that rolls about the line
@@ -126,6 +128,7 @@ class LegOdometry:
             if leg in self.provisional:      # it lifts unconfirmed: report it as it stood
                 out.append(self._touchdown(self.provisional.pop(leg), leg))
             del self.anchors[leg]            # lifted
+            self.floated.discard(leg)
         held = self._consistent(sorted(k for k in down if k in self.anchors), down)
         self.quality = len(held)
         # trust needs three feet pressing their switches: the feet held through an open
@@ -144,8 +147,18 @@ class LegOdometry:
             # again the new ones are re-anchored from it, or, if none does before the old
             # tripod lifts, they stand as they are (docs/host-link.md H6.1).
             pressed_held = [k for k in held if feet[k][0]]
-            firm = [k for k in pressed_held if k not in self.provisional]
+            # A foot that floated (its switch opened: a landing elsewhere jolts the body
+            # up, and the lightest feet with it) and presses again has landed anew, maybe
+            # a little off its anchor (on the ramp ~2 mm downhill, 0.35 mm lower): it
+            # sits out, is anchored again once it settles, and is a new touchdown.
+            relanded = [k for k in pressed_held if k in self.floated]
+            self.floated.update(k for k in held if not feet[k][0])
+            firm = [k for k in pressed_held if k not in self.provisional and k not in relanded]
             self._fit_tilted(firm or pressed_held or held, down, tilt)
+            if firm:
+                for leg in relanded:
+                    del self.anchors[leg]
+            self.floated.difference_update(relanded)
             for leg in [k for k in pressed_held if k in self.provisional]:
                 if firm or not any(k not in self.provisional for k in self.anchors):
                     if firm:
@@ -154,19 +167,35 @@ class LegOdometry:
         else:
             self._fit(held, down)
         for leg in held:                     # a slipped foot is anchored anew
-            if np.linalg.norm(self.r @ down[leg] + self.t - self.anchors[leg]) > self.slip_mm:
+            if leg in self.anchors and np.linalg.norm(self.r @ down[leg] + self.t - self.anchors[leg]) > self.slip_mm:
                 self.anchors[leg] = self.r @ down[leg] + self.t
+        for leg in [k for k in self.settling if k not in down or not feet[k][0]]:
+            del self.settling[leg]          # it left the ground before it settled
         for leg in sorted(down):
-            if leg not in self.anchors:
-                self.anchors[leg] = self.r @ down[leg] + self.t
-                self.touchdowns += 1
-                if tilt is not None and not firm:
-                    self.provisional[leg] = t_ns
+            if leg in self.anchors:
+                continue
+            if tilt is not None and self.settle_ticks and firm:
+                # a foot just down is still settling, and the IMU's tilt lags the landing's
+                # jolt: it is anchored `settle_ticks` later, at the mean of where the pose
+                # put it meanwhile (docs/host-link.md H6.1)
+                t_first, acc = self.settling.setdefault(leg, (t_ns, []))
+                acc.append(self.r @ down[leg] + self.t)
+                if len(acc) < self.settle_ticks:
                     continue
-                out.append(self._touchdown(t_ns, leg))
-                a = self.anchors[leg]
-                if tilt is None and abs(a[2] - self.foot_radius_mm) > self.level_tol_mm:
-                    self.pose_ok = False     # latched, as for a stumble
+                del self.settling[leg]
+                self.anchors[leg] = np.mean(acc, axis=0)
+                self.touchdowns += 1
+                out.append(self._touchdown(t_first, leg))
+                continue
+            self.anchors[leg] = self.r @ down[leg] + self.t
+            self.touchdowns += 1
+            if tilt is not None and not firm:
+                self.provisional[leg] = t_ns
+                continue
+            out.append(self._touchdown(t_ns, leg))
+            a = self.anchors[leg]
+            if tilt is None and abs(a[2] - self.foot_radius_mm) > self.level_tol_mm:
+                self.pose_ok = False     # latched, as for a stumble
         return out
 
     def _touchdown(self, t_ns: int, leg: int) -> Touchdown:
