@@ -88,7 +88,7 @@ class ImuDriver:
         self._ticks = 0
         self._bad_ticks = 0
         self._config_ok_since: int | None = None
-        self._mismatches = 0
+        self._mismatches: dict[int, int] = {}        # register -> mismatching reads in a row
 
     @property
     def fitted(self) -> bool:
@@ -168,11 +168,18 @@ class ImuDriver:
                 self._reject(verdicts, k, "unpaired burst")
         if self.state == "run":
             self._bad_ticks = 0 if any(verdicts[k] for k, _, _ in bursts) else self._bad_ticks + 1
-            if self._bad_ticks >= self.settings.lost_after_ticks:
+            silent = bursts and all(w == 0xFFFF for k, _, _ in bursts for w in words[k])
+            if silent or self._bad_ticks >= self.settings.lost_after_ticks:
+                # nobody drove MISO (the part restarting: after a reset it answers with
+                # its defaults), or nothing good for a while: find it and set it up again
                 self.stats["lost"] += 1
-                self.state, self.reading, self.ready_ns = "probe", None, None
-                self._bad_ticks = 0
+                self._restart("probe")
         return verdicts
+
+    def _restart(self, state: str) -> None:
+        self.state, self.reading, self.ready_ns = state, None, None
+        self._bad_ticks = 0
+        self._mismatches.clear()
 
     def _reject(self, verdicts: list[bool], k: int, why: str) -> None:
         verdicts[k] = False
@@ -199,13 +206,13 @@ class ImuDriver:
             want = s.smpl_prd if answers == P.SMPL_PRD else s.sens_avg
             if word != want:
                 # a read that disagrees: a bit error, or the part lost its settings
-                # (a reset, a bad write); two in a row reconfigure
-                self._mismatches += 1
+                # (a reset, a bad write); two in a row of one register reconfigure
+                n = self._mismatches[answers] = self._mismatches.get(answers, 0) + 1
                 self.stats["config_mismatches"] += 1
-                if self._mismatches >= 2 and self.state == "run":
-                    self.state, self.reading, self.ready_ns = "configure", None, None
+                if n >= 2 and self.state == "run":
+                    self._restart("configure")
                 return False, "configuration read back"
-            self._mismatches = 0
+            self._mismatches[answers] = 0
             return True, ""
         return True, ""
 
