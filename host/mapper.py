@@ -70,19 +70,40 @@ class HeightMap:
     def compare(self, terrain) -> dict[str, float | int]:
         """RMSE of the cell means against terrain.height_mm at the cell centres, over the
         cells walked (>= 1 touchdown); coverage = those cells over the cells of the
-        touchdowns' bounding box."""
+        touchdowns' bounding box. The same over the cells a foot in them cannot touch a
+        step's edge from (`map_rmse_off_edges_mm`): at an edge the ground under a foot is
+        not one height (terrain.edge_mask)."""
         a = self.arrays()
         walked = a["count"] > 0
         if not walked.any():
             return {"map_rmse_mm": float("nan"), "map_coverage": 0.0, "map_cells": 0,
-                    "map_max_error_mm": float("nan")}
+                    "map_max_error_mm": float("nan"), "map_rmse_off_edges_mm": float("nan"),
+                    "map_edge_cells": 0}
         gx, gy = np.meshgrid(a["x_mm"], a["y_mm"])
         err = a["mean_mm"] - terrain.height_mm(gx, gy)
         e = err[walked]
+        edge = terrain.edge_mask(gx, gy, self.cell_mm / 2, self.foot_radius_mm) & walked
+        off = err[walked & ~edge]
         return {"map_rmse_mm": float(np.sqrt(np.mean(e * e))),
                 "map_coverage": float(walked.mean()),
                 "map_cells": int(walked.sum()),
-                "map_max_error_mm": float(np.abs(e).max())}
+                "map_max_error_mm": float(np.abs(e).max()),
+                "map_rmse_off_edges_mm": float(np.sqrt(np.mean(off * off))) if off.size else float("nan"),
+                "map_edge_cells": int(edge.sum())}
+
+    def profile(self, y_lo_mm: float, y_hi_mm: float) -> tuple[float, float, int]:
+        """A straight line through the mapped heights of the cells whose centres lie in
+        [y_lo, y_hi) (world frame): (height at y = 0 mm, rise per mm along +Y, cells), by
+        least squares over the cell means. The map's own reading of a slope or a level;
+        nothing of the terrain's truth goes in."""
+        a = self.arrays()
+        gx, gy = np.meshgrid(a["x_mm"], a["y_mm"])
+        sel = (a["count"] > 0) & (gy >= y_lo_mm) & (gy < y_hi_mm)
+        n = int(sel.sum())
+        if n < 2:
+            return float("nan"), float("nan"), n
+        slope, icpt = np.polyfit(gy[sel], a["mean_mm"][sel], 1)
+        return float(icpt), float(slope), n
 
     def error_array(self, terrain) -> np.ndarray:
         a = self.arrays()

@@ -15,18 +15,15 @@ from mrowa.plant import terrain
 
 
 @pytest.fixture(scope="module")
-def default_run(tmp_path_factory):
-    # the default scenario's first 20 s: the flat floor and the 20 mm step (the whole
-    # 90 s course is in docs/host-link.md; past the step the touchdowns are untrusted)
-    out = tmp_path_factory.mktemp("map")
-    return twin.run(RunOptions(out_dir=str(out), duration_s=20.0)), out
+def default_run(default_course):
+    return default_course                       # the whole course (tests/conftest.py)
 
 
 def test_default_scenario_map_within_5_mm(default_run):
     r, out = default_run
     s = r.summary
-    assert s["map_rmse_mm"] <= 5.0, s
-    assert s["map_cells"] >= 40                 # flat floor and the step's approach
+    assert s["map_rmse_mm"] <= 5.0, s           # every cell walked, the step's edge too
+    assert s["map_cells"] >= 200                # the whole course (tests/test_localisation.py)
     # every landing the master's footholds saw, and the six feet it starts on, reach the
     # host as touchdowns, and none is lost on the way
     assert s["touchdowns"] >= len(r.master.unit.footholds.touchdowns) + 6
@@ -47,7 +44,7 @@ def test_map_from_true_touchdowns_bounds_the_mapper_alone(default_run):
     for _t, _leg, p in touchdowns_from_ground_truth(gt):
         m.add(p)
     c = m.compare(terrain.default())
-    assert c["map_rmse_mm"] < 1.0 and c["map_cells"] > 50      # measured 0.45 mm, 74 cells
+    assert c["map_rmse_mm"] < 1.5 and c["map_cells"] > 200
     assert c["map_rmse_mm"] < _r.summary["map_rmse_mm"]
 
 

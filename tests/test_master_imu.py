@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mrowa.bus.faults import FaultChain, parse_faults
 from mrowa.bus.ledger import FrameClass
@@ -13,6 +15,7 @@ from mrowa.bus.spi import SpiWire
 from mrowa.cluster.runsetup import CS_MODES
 from mrowa.cluster.world_node import IMU_GAP_NS
 from mrowa.config import Where
+from mrowa.firmware.master import imu as imu_mod
 from mrowa.firmware.master.imu import IMU_CS, ImuDriver
 from mrowa.firmware.protocol import adis16405 as P
 from mrowa.plant.imu.adis16405 import Adis16405
@@ -136,3 +139,44 @@ def test_corrupted_reads_are_rejected_and_the_ledger_books_them(ber):
     for r in b.readings:
         assert np.linalg.norm(r.accel_g) == pytest.approx(1.0, abs=0.08)
         assert np.allclose(r.accel_g, b.up, atol=0.08)
+
+
+@pytest.fixture(scope="module")
+def a_good_pair():
+    b = Bench(seconds=4.0).run(60)
+    frames = b.driver.queue(60 * TICK_NS)
+    back, t_x = [], 60 * TICK_NS + 1_000_000
+    for f in frames:
+        r = b.wire.transfer(IMU_CS, f, t_x)
+        back.append((r.t_ns, r.miso))
+        t_x = r.end_ns + IMU_GAP_NS
+    late = []                              # and a pair with a sample between its bursts
+    t_x = 61 * TICK_NS + 1_000_000
+    r = b.wire.transfer(IMU_CS, frames[0], t_x)
+    late.append((r.t_ns, r.miso))
+    r = b.wire.transfer(IMU_CS, frames[1], r.end_ns + 1_300_000)
+    late.append((r.t_ns, r.miso))
+    return b.driver, back, late
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_the_usual_ticks_short_path_judges_as_the_full_path_does(a_good_pair, data):
+    """The driver checks the usual tick's pair in a few integer operations
+    (imu._judge_two_bursts); whatever bits are flipped, it must agree with the full
+    checks, frame for frame, and read the same sample."""
+    import copy
+    from mrowa.firmware.master.imu import Plan, ZERO
+    driver, same, late = a_good_pair
+    frames = data.draw(st.sampled_from([same, late]))
+    flips = data.draw(st.lists(st.integers(0, 2 * 26 * 8 - 1), max_size=3))
+    damaged = [bytearray(f) for _t, f in frames]
+    for bit in flips:
+        damaged[bit // 208][(bit % 208) // 8] ^= 0x80 >> (bit % 8)
+    frames = [(t, bytes(f)) for (t, _), f in zip(frames, damaged)]
+    short, full = copy.deepcopy(driver), copy.deepcopy(driver)
+    short._plan = imu_mod._PAIR_PLAN
+    full._plan = [Plan("burst", P.BURST_CMD, ZERO), Plan("burst", P.BURST_CMD, ZERO)]
+    assert short.judge(frames) == full.judge(frames)
+    assert short.reading == full.reading
+    assert short.stats["pairs_ok"] == full.stats["pairs_ok"]

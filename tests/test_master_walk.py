@@ -123,3 +123,43 @@ def test_error_policy_trips_after_k_consecutive_bad_ticks_only():
     assert not pol.record(2, False, "crc")
     assert pol.record(2, False, "silent")
     assert pol.failed == [(2, "silent")] and pol.tripped
+
+
+def test_the_stance_acceleration_is_the_second_difference_of_the_standing_targets():
+    """What the attitude filter takes out of the accelerometer (central.py): the plan's
+    acceleration of the standing feet, in O_R, as the second difference of their
+    targets over ±h; checked against the targets themselves at many instants."""
+    from mrowa.firmware.kinematics import leg_to_robot
+    p = planner(walk.Command(0, walk.WALK, distance_mm=120.0))
+    p.update(0)
+    h = 20_000_000
+    checked = 0
+    for t in range(400_000_000, p.busy_until_ns, 7_000_000):
+        got = p.stance_acceleration_mm_s2(t, h)
+        acc, n = np.zeros(3), 0
+        for leg, g in enumerate(p.legs, start=1):
+            segs = [(p.segment(leg, tt), tt) for tt in (t - h, t, t + h)]
+            if all(s.standing or (s.phase in gait.ON_GROUND and s.t1 <= tt) for s, tt in segs):
+                pts = [leg_to_robot(g, p.target(leg, tt)[0]) for tt in (t - h, t, t + h)]
+                acc += pts[0] - 2 * pts[1] + pts[2]
+                n += 1
+        if n == 0:
+            assert got is None
+            continue
+        want = acc / n / (h * 1e-9) ** 2
+        assert np.allclose(got, want, atol=1e-6), t
+        checked += 1
+    assert checked > 100
+
+
+def test_walking_straight_every_standing_foot_strokes_alike():
+    """So the master may take one standing foot's acceleration for all of them unless it
+    turns (central._planned_body_accel_g)."""
+    p = planner(walk.Command(0, walk.WALK, distance_mm=120.0, direction_deg=30.0))
+    p.update(0)
+    for t in range(400_000_000, p.busy_until_ns, 11_000_000):
+        every, one = p.stance_acceleration_mm_s2(t, 20_000_000), \
+            p.stance_acceleration_mm_s2(t, 20_000_000, one_foot=True)
+        assert (every is None) == (one is None)
+        if every is not None:
+            assert np.allclose(every, one, atol=1e-6), t

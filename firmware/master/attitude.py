@@ -139,46 +139,64 @@ class Attitude:
         dt = (reading.t_ns - self.t_ns) * 1e-9
         self.t_ns = reading.t_ns
         self.readings += 1
-        w = [reading.gyro_dps[i] * DEG - self.bias_rad_s[i] for i in range(3)]
-        r = rot_of(self.q)
-        a = [reading.accel_g[i] - self.accel_bias_g[i] for i in range(3)]
+        bx, by, bz = self.bias_rad_s
+        g = reading.gyro_dps
+        wx, wy, wz = g[0] * DEG - bx, g[1] * DEG - by, g[2] * DEG - bz
+        qw, qx, qy, qz = self.q
+        # the rows of R that matter: "up" in O_R is R's third row (Rᵀ·e_z)
+        ux, uy, uz = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)
+        ab = self.accel_bias_g
+        ax, ay, az = (reading.accel_g[0] - ab[0], reading.accel_g[1] - ab[1],
+                      reading.accel_g[2] - ab[2])
         if body_accel_g is not None:
-            a = [a[i] - body_accel_g[i] for i in range(3)]
-        an = _norm(a)
+            ax, ay, az = ax - body_accel_g[0], ay - body_accel_g[1], az - body_accel_g[2]
+        an = math.sqrt(ax * ax + ay * ay + az * az)
         if an > 0 and abs(an - 1.0) < s.accel_gate_g:
             self.accel_used += 1
-            up_meas = (a[0] / an, a[1] / an, a[2] / an)
-            up_est = (r[2][0], r[2][1], r[2][2])          # R^T·e_z: "up" in O_R
-            e = _cross(up_meas, up_est)
-            self.bias_rad_s = tuple(self.bias_rad_s[i] - s.ki * e[i] * dt for i in range(3))
-            w = [w[i] + s.kp * e[i] for i in range(3)]
-        h = self._level_field(reading.magn_gauss)
-        if math.hypot(h[0], h[1]) > 0.05:                 # a usable horizontal field
-            err = math.atan2(h[0], h[1]) - self.heading_ref
+            ax, ay, az = ax / an, ay / an, az / an
+            ex, ey, ez = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux   # a × up
+            k = s.ki * dt
+            bx, by, bz = bx - k * ex, by - k * ey, bz - k * ez
+            wx, wy, wz = wx + s.kp * ex, wy + s.kp * ey, wz + s.kp * ez
+        # the field in the level frame: its first two rows of R
+        m = reading.magn_gauss
+        hx = ((1 - 2 * (qy * qy + qz * qz)) * m[0] + 2 * (qx * qy - qw * qz) * m[1]
+              + 2 * (qx * qz + qw * qy) * m[2])
+        hy = (2 * (qx * qy + qw * qz) * m[0] + (1 - 2 * (qx * qx + qz * qz)) * m[1]
+              + 2 * (qy * qz - qw * qx) * m[2])
+        if hx * hx + hy * hy > 0.05 * 0.05:              # a usable horizontal field
+            err = math.atan2(hx, hy) - self.heading_ref
             err = (err + math.pi) % (2 * math.pi) - math.pi
             # h = R̂·Rᵀ·f: a heading estimate short of the truth by δ shows the field's
-            # heading δ past its reference: turn the estimate on by err about the vertical
-            wz = s.k_mag * err
-            w = [w[i] + r[2][i] * wz for i in range(3)]
-        self._turn(w, dt)
-        yaw = self.rpy()[2]
+            # heading δ past its reference: turn the estimate on by err about the vertical,
+            # and learn the gyro's bias about it from the same error (as the accelerometer
+            # does for roll and pitch)
+            c = s.k_mag * err
+            wx, wy, wz = wx + ux * c, wy + uy * c, wz + uz * c
+            k = s.ki * err * dt
+            bx, by, bz = bx - k * ux, by - k * uy, bz - k * uz
+        self.bias_rad_s = (bx, by, bz)
+        self._turn((wx, wy, wz), dt)
+        qw, qx, qy, qz = self.q
+        yaw = math.atan2(-2 * (qx * qy - qw * qz), 1 - 2 * (qx * qx + qz * qz))
         self.yaw_unwrapped += (yaw - self._last_yaw + math.pi) % (2 * math.pi) - math.pi
         self._last_yaw = yaw
 
     def _turn(self, w, dt: float) -> None:
         """q ← q·exp(½·w·dt): a body-frame rate over dt, exactly."""
-        ang = _norm(w) * dt
+        rate = _norm(w)
+        ang = rate * dt
         if ang < 1e-15:
             return
-        k = math.sin(ang / 2) / (ang / dt)
+        k = math.sin(ang / 2) / rate
         dw, dx, dy, dz = math.cos(ang / 2), w[0] * k, w[1] * k, w[2] * k
         qw, qx, qy, qz = self.q
-        q = (qw * dw - qx * dx - qy * dy - qz * dz,
-             qw * dx + qx * dw + qy * dz - qz * dy,
-             qw * dy - qx * dz + qy * dw + qz * dx,
-             qw * dz + qx * dy - qy * dx + qz * dw)
-        n = math.sqrt(sum(c * c for c in q))
-        self.q = tuple(c / n for c in q)
+        a = qw * dw - qx * dx - qy * dy - qz * dz
+        b = qw * dx + qx * dw + qy * dz - qz * dy
+        c = qw * dy - qx * dz + qy * dw + qz * dx
+        d = qw * dz + qx * dy - qy * dx + qz * dw
+        n = math.sqrt(a * a + b * b + c * c + d * d)
+        self.q = (a / n, b / n, c / n, d / n)
 
     def rpy(self) -> tuple[float, float, float]:
         """(roll, pitch, yaw) in rad, yaw wrapped; see yaw_unwrapped."""

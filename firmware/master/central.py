@@ -20,7 +20,7 @@ from mrowa.firmware.master.attitude import Attitude
 from mrowa.firmware.master.error_policy import ErrorPolicy
 from mrowa.firmware.master.footholds import Footholds
 from mrowa.firmware.master.imu import IMU_CS, ImuDriver
-from mrowa.firmware.master.levelling import Levelling, to_level
+from mrowa.firmware.master.levelling import Levelling, tilt_rotation, to_level
 from mrowa.firmware.master.qspi import QspiQueue
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.codec import Codec
@@ -85,6 +85,7 @@ class CentralUnit:
         if settings.levelling:          # the footholds in the level frame (levelling.py)
             self.footholds.to_plan = self._body_to_level
         self._reading_t: int | None = None
+        self._tilt_rot = None                # the estimate's tilt as a rotation, cached
         self._calibration_wait_ns = 0
 
     def _startup(self, leg: int):
@@ -187,6 +188,7 @@ class CentralUnit:
         if self.attitude.valid:
             if fresh:
                 self.attitude.update(r, self._planned_body_accel_g(r.t_ns))
+                self._tilt_rot = None
             return False
         # not yet calibrated: the robot stands on its start until the first command
         if fresh:
@@ -204,10 +206,13 @@ class CentralUnit:
         saw: the part's Bartlett window (2 × 16 samples at 819.2/s) averages ±19.5 ms
         about 18 ms before the read, as the plan's second difference over ±20 ms does.
         Subtracted from the accelerometer, it leaves gravity (docs/imu.md)."""
-        a = self.planner.stance_acceleration_mm_s2(t_read_ns - ACCEL_WINDOW_LAG_NS, ACCEL_WINDOW_NS)
+        active = self.planner.active
+        a = self.planner.stance_acceleration_mm_s2(
+            t_read_ns - ACCEL_WINDOW_LAG_NS, ACCEL_WINDOW_NS,
+            one_foot=active is None or active.kind != walk.TURN)
         if a is None:
             return None
-        return tuple(-a / G_MM_S2)
+        return -a[0] / G_MM_S2, -a[1] / G_MM_S2, -a[2] / G_MM_S2
 
     def _standing_up(self):
         """The unit normal of the plane through the six standing feet, in O_R, from the
@@ -228,8 +233,10 @@ class CentralUnit:
     def _body_to_level(self, leg_geom, p_body):
         if not self.attitude.valid:
             return p_body
-        roll, pitch, _ = self.attitude.rpy()
-        return to_level(leg_geom, p_body, roll, pitch)
+        if self._tilt_rot is None:                 # once per reading, not per foot
+            roll, pitch, _ = self.attitude.rpy()
+            self._tilt_rot = tilt_rotation(roll, pitch)
+        return to_level(leg_geom, p_body, self._tilt_rot)
 
     def attitude_rpy(self) -> tuple[float, float, float] | None:
         """The attitude estimate (roll, pitch, unwrapped yaw, rad), or None without one."""
@@ -277,10 +284,11 @@ class CentralUnit:
                 seg = self.planner.segment(leg, t_target)
                 p, _phase = self.planner.target(leg, t_target)
                 if self.state != HALTED:
+                    p_plan = p
                     p = self.footholds.adjust(leg, p, seg, self.planner.progress(seg, t_target),
-                                              t_target)
+                                              t_target, check=False)
                     p = self.footholds.reachable(leg, self.levelling.to_body(
-                        self.planner.legs[leg - 1], p), p)
+                        self.planner.legs[leg - 1], p), p_plan)
                 cmd = C.FootTarget(float(p[0]), float(p[1]), float(p[2]), move_ms)
             self.qspi.push(leg - 1, self.links[leg].request(cmd))
         self.planner.prune(t_ns - PLAN_MEMORY_NS)

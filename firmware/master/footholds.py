@@ -73,9 +73,11 @@ class Footholds:
         i = leg - 1
         return not self._switch_seen[i] or (self._contact[i] and not self._searching[i])
 
-    def adjust(self, leg: int, p_plan: np.ndarray, seg, u: float, t_ns: int | None = None) -> np.ndarray:
+    def adjust(self, leg: int, p_plan: np.ndarray, seg, u: float, t_ns: int | None = None,
+               check: bool = True) -> np.ndarray:
         """The target to send instead of the plan's `p_plan` (seg: the plan's segment
-        at t_ns, u its progress 0..1)."""
+        at t_ns, u its progress 0..1), pulled back where the leg cannot reach it (unless
+        `check` is off: the caller moves it further and checks it then)."""
         i = leg - 1
         if seg.lowering:
             if self._lowering[i] is not seg:         # a new lowering: look for the ground
@@ -96,7 +98,7 @@ class Footholds:
                 self._reach[i] = min(self.reach_max_mm, (t_ns - seg.t1) * 1e-9 * self.reach_mm_per_s)
             z -= self.search_mm * u + self._reach[i]
         target = np.array([p_plan[0], p_plan[1], z])
-        return self.reachable(leg, target, p_plan)
+        return self.reachable(leg, target, p_plan) if check else target
 
     def reachable(self, leg: int, target: np.ndarray, p_plan: np.ndarray) -> np.ndarray:
         """Never send what the leg cannot take: pull the target back toward `p_plan`

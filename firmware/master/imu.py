@@ -19,11 +19,35 @@ along every `check_every_ticks`; DIAG_STAT is read whenever EA shows (reading cl
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass, field
+from functools import reduce
+from operator import and_
 
 from mrowa.firmware.protocol import adis16405 as P
 
 IMU_CS = 6
+_WORDS = {2: struct.Struct(">H"), 2 * P.BURST_WORDS: struct.Struct(f">{P.BURST_WORDS}H")}
+_SUPPLY, _TEMP, _AUX = 0, 10, 11               # indices of the burst's words
+
+
+def _every_word(word_mask: int) -> int:
+    """A mask over a burst's 12 data words (as one big-endian integer) with `word_mask`
+    in each word: the pair's checks are a few integer operations, not a loop."""
+    return int.from_bytes(word_mask.to_bytes(2, "big") * len(P.BURST), "big")
+
+
+_ND_ALL, _EA_ALL, _DATA_ALL = _every_word(P.ND), _every_word(P.EA), _every_word(0x3FFF)
+# TEMP_OUT and AUX_ADC are 12-bit fields: their bits 13:12 are never set
+_UNUSED = (0x3000 << 16) | 0x3000
+_PAIR_LEN = 2 * P.BURST_WORDS
+# a whole burst frame as one integer: the stale word on top, then the 12 data words
+_DATA_BITS = 16 * len(P.BURST)
+_DATA_EA_ALL = _DATA_ALL | _EA_ALL
+_SUPPLY_SHIFT = 16 * (len(P.BURST) - 1)           # SUPPLY_OUT, the first data word
+# each burst word's data field as (mask, sign bit): its count is ((w & mask) ^ sign) - sign
+_FIELDS = tuple(((1 << bits) - 1, (1 << (bits - 1)) if signed else 0)
+                for bits, signed, _lsb in (P.output_format(a, 0) for a in P.BURST))
 
 # what a frame's first MISO word carries
 ZERO = "zero"                     # nothing due (after a burst or a write): 0x0000
@@ -48,7 +72,7 @@ class ImuSettings:
     tolerance: tuple[int, ...] = (4, 256, 256, 256, 64, 64, 64, 16, 16, 16, 2, 2)
 
 
-@dataclass
+@dataclass(slots=True)
 class Reading:
     """One checked sample: gyro °/s, accel g, magn gauss in the part's (= O_R's) axes."""
 
@@ -68,6 +92,10 @@ class Plan:
     answers: object                   # ZERO, UNKNOWN, or the register address read before
 
 
+_PAIR_PLAN = [Plan("burst", P.BURST_CMD, ZERO), Plan("burst", P.BURST_CMD, ZERO)]
+_PAIR_FRAMES = [P.BURST_CMD.to_bytes(2, "big") + bytes(2 * len(P.BURST))] * 2
+
+
 @dataclass
 class ImuDriver:
     settings: ImuSettings = field(default_factory=ImuSettings)
@@ -75,12 +103,15 @@ class ImuDriver:
     reading: Reading | None = None    # the newest checked sample (None until one)
     ready_ns: int | None = None       # when readings became usable
     stats: dict = field(default_factory=lambda: {
-        "pairs": 0, "pairs_ok": 0, "pairs_new_sample": 0, "pairs_rejected": 0,
+        "pairs_ok": 0, "pairs_new_sample": 0, "pairs_rejected": 0,
         "frames_rejected": 0, "configures": 0, "probes": 0, "config_mismatches": 0,
         "diag_reads": 0, "diag_flags": 0, "lost": 0})
     reasons: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        s = self.settings                       # what the settings fix, worked out once
+        self._supply_counts = (s.supply_v[0] / P.SUPPLY_LSB_V, s.supply_v[1] / P.SUPPLY_LSB_V)
+        self._lsb = (P.gyro_scale(s.sens_avg)[1], P.ACCEL_LSB_G, P.MAGN_LSB_GAUSS)
         self._plan: list[Plan] = []   # what the frames now on their way were
         self._answer_due: object = UNKNOWN
         self._probe_failures = 0
@@ -112,6 +143,11 @@ class ImuDriver:
                      + P.write_words(P.SENS_AVG, s.sens_avg)]
             self.state = "probe"      # read back next tick
         elif self.state == "run":
+            if (self._ticks % s.check_every_ticks and not self._want_diag
+                    and self._answer_due is ZERO):
+                # the tick of every tick: two bursts after a burst (built once)
+                self._plan = _PAIR_PLAN
+                return _PAIR_FRAMES
             if self._ticks % s.check_every_ticks == 0:
                 words += [("word", P.read_word(P.SMPL_PRD)), ("word", P.read_word(P.SENS_AVG))]
             if self._want_diag:
@@ -135,6 +171,8 @@ class ImuDriver:
         """Verdicts for the CS6 frames the last queue() sent (transfer time, MISO), in
         order; updates the state and `reading`."""
         plan, self._plan = self._plan, []
+        if plan is _PAIR_PLAN and len(frames) == 2 and all(len(f) == _PAIR_LEN for _t, f in frames):
+            return self._judge_two_bursts(frames)
         n = min(len(plan), len(frames))
         verdicts = [False] * len(frames)
         if n < len(plan):                      # frames that never came back (run ended)
@@ -142,7 +180,9 @@ class ImuDriver:
         words = []
         for k in range(n):
             miso = frames[k][1]
-            words.append([int.from_bytes(miso[i:i + 2], "big") for i in range(0, len(miso) - 1, 2)])
+            st = _WORDS.get(len(miso))
+            words.append(st.unpack(miso) if st is not None else
+                         [int.from_bytes(miso[i:i + 2], "big") for i in range(0, len(miso) - 1, 2)])
         bursts = []
         for k in range(n):
             p, w, miso = plan[k], words[k], frames[k][1]
@@ -161,14 +201,14 @@ class ImuDriver:
         if self.state == "probe" and n:
             self._after_probe(plan[:n], words, verdicts)
         if len(bursts) == 2:
-            self._judge_pair(bursts, [frames[k] for k, _, _ in bursts],
+            self._judge_pair(bursts, frames[bursts[1][0]][0],
                              [words[k] for k, _, _ in bursts], verdicts)
         elif bursts:
             for k, _, _ in bursts:
                 self._reject(verdicts, k, "unpaired burst")
         if self.state == "run":
             self._bad_ticks = 0 if any(verdicts[k] for k, _, _ in bursts) else self._bad_ticks + 1
-            silent = bursts and all(w == 0xFFFF for k, _, _ in bursts for w in words[k])
+            silent = bursts and all(reduce(and_, words[k]) == 0xFFFF for k, _, _ in bursts)
             if silent or self._bad_ticks >= self.settings.lost_after_ticks:
                 # nobody drove MISO (the part restarting: after a reset it answers with
                 # its defaults), or nothing good for a while: find it and set it up again
@@ -180,6 +220,55 @@ class ImuDriver:
         self.state, self.reading, self.ready_ns = state, None, None
         self._bad_ticks = 0
         self._mismatches.clear()
+
+    def _judge_two_bursts(self, frames) -> list[bool]:
+        """The usual tick's frames. The usual answer first, in a few integer operations
+        on the frames whole: both stale words zero, ND set in all of A and in none of B
+        (no sample between), A and B equal but for ND, one EA for all, the 12-bit words'
+        top bits clear, the supply in its window; anything else takes the full path."""
+        ma, mb = frames[0][1], frames[1][1]
+        ia, ib = int.from_bytes(ma, "big"), int.from_bytes(mb, "big")
+        lo, hi = self._supply_counts
+        unpack = _WORDS[_PAIR_LEN].unpack
+        if (ia >> _DATA_BITS == 0 and ib >> _DATA_BITS == 0 and ia & _ND_ALL == _ND_ALL
+                and not (ia | ib) & _UNUSED and ia & _EA_ALL in (0, _EA_ALL)
+                and ib & _EA_ALL in (0, _EA_ALL) and self.ready_ns is not None
+                and lo <= (ia >> _SUPPLY_SHIFT) & 0x3FFF <= hi
+                and lo <= (ib >> _SUPPLY_SHIFT) & 0x3FFF <= hi):
+            nd_b = ib & _ND_ALL
+            if not nd_b and not (ia ^ ib) & _DATA_EA_ALL:      # the same sample twice
+                self._accept(frames[1][0], unpack(mb), ib, False)
+                return [True, True]
+            if nd_b == _ND_ALL:                                 # a sample came between
+                wa, wb = unpack(ma), unpack(mb)
+                for a, b, tol, (mask, sign) in zip(wa[1:], wb[1:], self.settings.tolerance, _FIELDS):
+                    if abs((((b & mask) ^ sign) - sign) - (((a & mask) ^ sign) - sign)) > tol:
+                        break
+                else:
+                    self.stats["pairs_new_sample"] += 1
+                    self._accept(frames[1][0], wb, ib, True)
+                    return [True, True]
+        wa, wb = unpack(ma), unpack(mb)
+        verdicts = [False, False]
+        self._judge_pair(((0, wa[0] == 0, "stale word not zero"),
+                          (1, wb[0] == 0, "stale word not zero")), frames[1][0], (wa, wb), verdicts,
+                         (int.from_bytes(ma[2:], "big"), int.from_bytes(mb[2:], "big")))
+        if verdicts[0]:
+            self._bad_ticks = 0
+        else:
+            self._bad_ticks += 1
+            if reduce(and_, wa) == 0xFFFF == reduce(and_, wb) or \
+                    self._bad_ticks >= self.settings.lost_after_ticks:
+                self.stats["lost"] += 1
+                self._restart("probe")
+        return verdicts
+
+    def _accept(self, t_b: int, frame_b, int_b: int, new_sample: bool) -> None:
+        self.stats["pairs_ok"] += 1
+        self._bad_ticks = 0
+        if int_b & _EA_ALL:
+            self._want_diag = True
+        self._read_out(t_b, frame_b, new_sample)
 
     def _reject(self, verdicts: list[bool], k: int, why: str) -> None:
         verdicts[k] = False
@@ -234,19 +323,23 @@ class ImuDriver:
         else:
             self.state = "configure"
 
-    def _judge_pair(self, bursts, frames, words, verdicts: list[bool]) -> None:
+    def _judge_pair(self, bursts, t_b: int, words, verdicts: list[bool], ints=None) -> None:
         s = self.settings
         (ka, ok_a, why_a), (kb, ok_b, why_b) = bursts
         wa, wb = words[0][1:], words[1][1:]
-        self.stats["pairs"] += 1
-        why = why_a if not ok_a else why_b if not ok_b else self._structure(wa, wb)
+        why = why_a if not ok_a else why_b if not ok_b else ""
         new_sample = False
         if not why:
-            nd_b = {w & P.ND for w in wb}
-            if len(nd_b) != 1:
+            ia, ib = ints if ints is not None else (self._as_int(wa), self._as_int(wb))
+            why = self._structure(ia, wa) or self._structure(ib, wb)
+            if not why and ia & _ND_ALL != _ND_ALL:
+                why = "no new data in A"           # a tick is many samples: the part stopped
+        if not why:
+            nd_b = ib & _ND_ALL
+            if nd_b not in (0, _ND_ALL):
                 why = "ND differs within B"
-            elif nd_b == {0}:
-                if any((a ^ b) & 0x7FFF for a, b in zip(wa, wb)):
+            elif not nd_b:
+                if (ia ^ ib) & (_DATA_ALL | _EA_ALL):
                     why = "A and B differ"
             else:
                 new_sample = True
@@ -262,30 +355,36 @@ class ImuDriver:
         verdicts[ka] = verdicts[kb] = True
         self.stats["pairs_ok"] += 1
         self.stats["pairs_new_sample"] += new_sample
-        if wb[0] & P.EA:
+        if ib & _EA_ALL:
             self._want_diag = True
-        t_b = frames[1][0]
         if self.ready_ns is None:
             if self._config_ok_since is None:
                 self._config_ok_since = t_b
             if t_b - self._config_ok_since < s.settle_ns:
                 return                          # the part's filter is still filling
             self.ready_ns = t_b
-        v = [P.output_value(a, w, s.sens_avg) for a, w in zip(P.BURST, wb)]
-        self.reading = Reading(t_b, (v[1], v[2], v[3]), (v[4], v[5], v[6]), (v[7], v[8], v[9]),
-                               new_sample)
+        self._read_out(t_b, words[1], new_sample)
 
-    def _structure(self, wa: list[int], wb: list[int]) -> str:
-        """The checks one burst allows by itself (in A and in B)."""
-        lo, hi = self.settings.supply_v
-        for name, ws in (("A", wa), ("B", wb)):
-            if len({w & P.EA for w in ws}) != 1:
-                return f"EA differs within {name}"
-            supply = P.output_value(P.SUPPLY_OUT, ws[0], 0)
-            if not lo <= supply <= hi:
-                return "supply out of its window"
-            if (ws[10] | ws[11]) & 0x3000:      # TEMP_OUT, AUX_ADC: 12-bit fields
-                return "12-bit word with bits 13:12 set"
-        if any(not w & P.ND for w in wa):
-            return "no new data in A"           # a tick is many samples: the part stopped
+    def _read_out(self, t_b: int, frame_b, new_sample: bool) -> None:
+        """B's burst (its stale word first) as a reading."""
+        g, a, m = self._lsb
+        c = [((w & 0x3FFF) ^ 0x2000) - 0x2000 for w in frame_b[2:11]]   # 14-bit two's complement
+        self.reading = Reading(t_b, (c[0] * g, c[1] * g, c[2] * g), (c[3] * a, c[4] * a, c[5] * a),
+                               (c[6] * m, c[7] * m, c[8] * m), new_sample)
+
+    @staticmethod
+    def _as_int(ws) -> int:
+        return int.from_bytes(_WORDS[2 * P.BURST_WORDS].pack(0, *ws)[2:], "big")
+
+    def _structure(self, i: int, ws) -> str:
+        """The checks one burst allows by itself: one EA for all its words, a supply in
+        its window, the 12-bit words' top bits clear."""
+        ea = i & _EA_ALL
+        if ea and ea != _EA_ALL:
+            return "EA differs within a burst"
+        lo, hi = self._supply_counts
+        if not lo <= ws[_SUPPLY] & 0x3FFF <= hi:
+            return "supply out of its window"
+        if i & _UNUSED:
+            return "12-bit word with bits 13:12 set"
         return ""

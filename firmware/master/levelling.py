@@ -51,6 +51,7 @@ class Levelling:
 
         self.roll_rad = turn(self.roll_rad, want_roll - est_roll)
         self.pitch_rad = turn(self.pitch_rad, want_pitch - est_pitch)
+        self._rot = None
 
     @property
     def pose(self) -> gait.BodyPose:
@@ -58,20 +59,39 @@ class Levelling:
 
     def to_body(self, leg: LegGeometry, p_level: np.ndarray) -> np.ndarray:
         """A planned foot position (O_i, in the level frame) as the body, turned by the
-        correction, must reach it: T''⁻¹ of the correction's pose (Eq. (10))."""
+        correction, must reach it: T''⁻¹ of the correction's pose (Eq. (10)); its
+        offset_z is 0, so T''⁻¹ is the rotation (Rot(X, pitch)·Rot(Y, roll))ᵀ."""
         if self.roll_rad == 0.0 and self.pitch_rad == 0.0:
             return p_level
-        return carry(leg, p_level, gait.body_from_level(self.pose))
+        if getattr(self, "_rot", None) is None:
+            self._rot = tilt_rotation(self.roll_rad, self.pitch_rad, inverse=True)
+        return carry(leg, p_level, self._rot)
 
 
-def to_level(leg: LegGeometry, p_body: np.ndarray, roll_rad: float, pitch_rad: float) -> np.ndarray:
-    """A measured foot position (O_i) in the level frame, for a body at (roll, pitch):
-    T'' of that pose, its rotation about O_R's origin (gait.t_double_prime)."""
-    return carry(leg, p_body, gait.t_double_prime(gait.BodyPose(roll_rad, pitch_rad, 0.0)))
+def tilt_rotation(roll_rad: float, pitch_rad: float, inverse: bool = False):
+    """Rot(X, pitch)·Rot(Y, roll) (T'' of Eq. (9) without its lift), or its inverse, as
+    rows of plain floats: a gait tick turns a dozen points with it."""
+    r = (kinematics.rot_x(pitch_rad) @ kinematics.rot_y(roll_rad))[:3, :3]
+    return tuple(map(tuple, r.T if inverse else r))
 
 
-def carry(leg: LegGeometry, p_leg: np.ndarray, m_robot: np.ndarray) -> np.ndarray:
-    """A point in O_i moved by the 4×4 transform `m_robot` acting in O_R."""
-    p = kinematics.leg_to_robot(leg, p_leg)
-    q = m_robot[:3, :3] @ p + m_robot[:3, 3]
-    return kinematics.robot_to_leg(leg, q)
+def to_level(leg: LegGeometry, p_body: np.ndarray, rot) -> np.ndarray:
+    """A measured foot position (O_i) in the level frame, for a body turned by `rot`
+    (tilt_rotation of its roll and pitch): T'' of that pose about O_R's origin."""
+    return carry(leg, p_body, rot)
+
+
+def carry(leg: LegGeometry, p_leg, rot) -> np.ndarray:
+    """A point in O_i turned by the 3×3 `rot` about O_R's origin (Eq. (1) there and back,
+    in floats)."""
+    x, y, z = float(p_leg[0]), float(p_leg[1]), float(p_leg[2])
+    if leg.rot_z_pi:
+        x, y = -x, -y
+    x += leg.l1_mm
+    y += leg.l2_mm
+    qx = rot[0][0] * x + rot[0][1] * y + rot[0][2] * z - leg.l1_mm
+    qy = rot[1][0] * x + rot[1][1] * y + rot[1][2] * z - leg.l2_mm
+    qz = rot[2][0] * x + rot[2][1] * y + rot[2][2] * z
+    if leg.rot_z_pi:
+        qx, qy = -qx, -qy
+    return np.array([qx, qy, qz])

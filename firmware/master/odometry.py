@@ -159,11 +159,11 @@ class LegOdometry:
                 for leg in relanded:
                     del self.anchors[leg]
             self.floated.difference_update(relanded)
-            for leg in [k for k in pressed_held if k in self.provisional]:
-                if firm or not any(k not in self.provisional for k in self.anchors):
-                    if firm:
-                        self.anchors[leg] = self.r @ down[leg] + self.t
-                    out.append(self._touchdown(self.provisional.pop(leg), leg))
+            settle_now = bool(firm) or not any(k not in self.provisional for k in self.anchors)
+            for leg in [k for k in pressed_held if k in self.provisional] if settle_now else ():
+                if firm:
+                    self.anchors[leg] = self.r @ down[leg] + self.t
+                out.append(self._touchdown(self.provisional.pop(leg), leg))
         else:
             self._fit(held, down)
         for leg in held:                     # a slipped foot is anchored anew

@@ -10,7 +10,6 @@ not α; a turn command solves for the α that makes the whole turn come out exac
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -113,6 +112,20 @@ class _Segment:
     def lowering(self) -> bool:
         """A lifted foot going down to the ground: where touchdown is looked for."""
         return self.phase in gait.ON_GROUND and self.from_phase not in gait.ON_GROUND
+
+    @property
+    def standing(self) -> bool:
+        """The foot is on the ground throughout (it does not land or lift here)."""
+        return self.phase in gait.ON_GROUND and self.from_phase in gait.ON_GROUND
+
+    @property
+    def move_robot(self) -> tuple[float, float, float]:
+        """b - a in O_R's axes for a leg of either side, as floats (the caller turns x,
+        y over for legs 1-3: Eq. (1)'s Rot(Z, π))."""
+        d = self.__dict__.get("_move")
+        if d is None:
+            d = self.__dict__["_move"] = tuple(float(v) for v in self.b - self.a)
+        return d
 
 
 class WalkPlanner:
@@ -222,8 +235,19 @@ class WalkPlanner:
     def segment(self, leg: int, t_ns: int) -> _Segment:
         """The segment of `leg`'s path that holds `t_ns`."""
         segs = self.segments[leg - 1]
-        k = bisect.bisect_right([s.t0 for s in segs], t_ns) - 1
-        return segs[max(k, 0)]
+        return segs[self._index(segs, t_ns)]
+
+    @staticmethod
+    def _index(segs: list[_Segment], t_ns: int) -> int:
+        """Where t_ns falls in a leg's path. It is pruned behind the present and planned
+        far ahead, and the master asks about the present: the scan from the front stops
+        within a few segments."""
+        k = 0
+        for j in range(1, len(segs)):
+            if segs[j].t0 > t_ns:
+                break
+            k = j
+        return k
 
     def progress(self, seg: _Segment, t_ns: int) -> float:
         if t_ns >= seg.t1:
@@ -237,29 +261,58 @@ class WalkPlanner:
             return seg.b, seg.phase
         return seg.a + (seg.b - seg.a) * self.progress(seg, t_ns), seg.phase
 
-    def stance_acceleration_mm_s2(self, t_ns: int, h_ns: int) -> np.ndarray | None:
+    def stance_acceleration_mm_s2(self, t_ns: int, h_ns: int,
+                                  one_foot: bool = False) -> tuple[float, float, float] | None:
         """The planned acceleration (O_R, mm/s²) of the feet standing over [t - h, t + h],
         by the second difference (p(t+h) - 2 p(t) + p(t-h)) / h²: a triangular average of
         the acceleration over ±h. The stance feet stand still on the ground, so the body
-        accelerates the other way. None if no foot stands throughout."""
-        acc = np.zeros(3)
+        accelerates the other way. None if no foot stands throughout. `one_foot`: the
+        first standing foot's alone (walking straight, every standing foot's stroke is
+        the same; turning they differ). (Floats: the master does this every gait tick.)"""
+        ax = ay = az = 0.0
         n = 0
+        t_lo, t_hi = t_ns - h_ns, t_ns + h_ns
+        on_ground = gait.ON_GROUND
+        progress = self.progress
         for i, leg in enumerate(self.legs):
-            ps = []
-            for tt in (t_ns - h_ns, t_ns, t_ns + h_ns):
-                seg = self.segment(i + 1, tt)
-                if seg.phase not in gait.ON_GROUND or seg.lowering:
-                    break
-                ps.append(self.target(i + 1, tt)[0])
-            else:
-                d = ps[0] - 2.0 * ps[1] + ps[2]
-                if leg.rot_z_pi:                   # O_i -> O_R turns x, y over (Eq. (1))
-                    d = d * (-1.0, -1.0, 1.0)
-                acc += d
-                n += 1
+            segs = self.segments[i]
+            k = self._index(segs, t_ns)
+            s_mid = segs[k]
+            s_lo = s_mid if s_mid.t0 <= t_lo else segs[self._index(segs, t_lo)]
+            s_hi = s_mid if k + 1 == len(segs) or segs[k + 1].t0 > t_hi else \
+                segs[self._index(segs, t_hi)]
+            if not (s_lo.phase in on_ground and s_mid.phase in on_ground and s_hi.phase in on_ground):
+                continue
+            if ((s_lo.from_phase not in on_ground and s_lo.t1 > t_lo)
+                    or (s_mid.from_phase not in on_ground and s_mid.t1 > t_ns)
+                    or (s_hi.from_phase not in on_ground and s_hi.t1 > t_hi)):
+                continue                           # landing during the window
+            if s_lo is s_mid and s_mid is s_hi:    # one straight move: its profile alone
+                if t_hi <= s_mid.t1:
+                    # the smoothstep is a cubic in t: its second difference over ±h is its
+                    # second derivative times h², 6 - 12u over the move's time squared
+                    dur = s_mid.t1 - s_mid.t0
+                    d2 = (6.0 - 12.0 * (t_ns - s_mid.t0) / dur) * (h_ns / dur) ** 2
+                else:                              # it ends inside the window: held after
+                    d2 = progress(s_hi, t_hi) - 2.0 * progress(s_mid, t_ns) + progress(s_lo, t_lo)
+                mx, my, mz = s_mid.move_robot
+                dx, dy, dz = mx * d2, my * d2, mz * d2
+            else:                                  # across a move's end: the targets
+                p = [sg.a + (sg.b - sg.a) * progress(sg, tt)
+                     for sg, tt in ((s_lo, t_lo), (s_mid, t_ns), (s_hi, t_hi))]
+                dx, dy, dz = (float(v) for v in p[0] - 2.0 * p[1] + p[2])
+            if leg.rot_z_pi:                       # O_i -> O_R turns x, y over (Eq. (1))
+                dx, dy = -dx, -dy
+            ax += dx
+            ay += dy
+            az += dz
+            n += 1
+            if one_foot:
+                break
         if not n:
             return None
-        return acc / n / (h_ns * 1e-9) ** 2
+        k = 1.0 / n / (h_ns * 1e-9) ** 2
+        return ax * k, ay * k, az * k
 
     def prune(self, t_ns: int) -> None:
         """Forget segments that ended before t_ns (keeps lookups short on long runs)."""

@@ -39,6 +39,7 @@ from mrowa.firmware.protocol.adis16405 import (
     YMAGN_SIF, ZACCL_OFF, ZACCL_OUT, ZGYRO_OFF, ZGYRO_OUT, ZMAGN_HIF, ZMAGN_OUT, ZMAGN_SIF,
     gyro_scale, signed)
 from mrowa.plant.imu import errors as errors_mod
+from mrowa.plant.imu.errors import NS_PER_S
 from mrowa.plant.imu.truth import G_M_S2, TruthLog
 
 OUTPUTS = frozenset(BURST)
@@ -106,9 +107,7 @@ class Adis16405:
         self._period_x16384 = base * ((p & 0x7F) + 1)
         self._clock0_ns = max(t_ns, getattr(self, "ready_ns", t_ns))
         self._next_k = 1                          # sample k at clock0 + k·period
-        self._taps = 1 << min(self.regs[SENS_AVG] & 0x7, 6)
-        self._hist_x: np.ndarray | None = None
-        self._hist_s1: np.ndarray | None = None
+        self._set_filter(self.regs[SENS_AVG])
 
     @property
     def sample_rate_hz(self) -> float:
@@ -139,27 +138,35 @@ class Adis16405:
         x[:, 0:3] = np.degrees(raw[:, 3:6])                      # gyro °/s
         x[:, 3:6] = raw[:, 0:3] / G_M_S2                         # accel g
         x[:, 6:9] = raw[:, 6:9]                                  # magn gauss
-        x += np.array([self.errors.bias_at(int(tk)) for tk in t])
+        s0, s1 = int(t[0]) // NS_PER_S, int(t[-1]) // NS_PER_S
+        if s0 == s1:                                             # the drift steps at seconds
+            x += self.errors.bias_at(int(t[0]))
+        else:
+            x += np.array([self.errors.bias_at(int(tk)) for tk in t])
         x += self.errors.noise(len(t), self.sample_rate_hz)
         self._quantise(self._filter(x))
         self.nd = set(OUTPUTS)
 
+    def _set_filter(self, sens_avg: int) -> None:
+        """SENS_AVG[2:0] = M: two moving averages of 2^M taps, i.e. one triangular
+        (Bartlett) window of 2^(M+1) - 1 taps, weights (N - |k|)/N²."""
+        n = 1 << min(sens_avg & 0x7, 6)
+        self._taps = n
+        self._weights = (n - np.abs(np.arange(-(n - 1), n))) / (n * n)   # oldest first
+        self._hist_x: np.ndarray | None = None
+
     def _filter(self, x: np.ndarray) -> np.ndarray:
-        """The Bartlett window: two moving averages of `taps` each. Every output is its
-        own window's sum, so the result does not depend on how samples were batched."""
-        n = self._taps
-        if n == 1:
+        """The newest output of the Bartlett window (the registers hold only that): one
+        weighted sum over the last 2N - 1 inputs, so it does not depend on how the
+        samples were batched. The history starts full of the first input."""
+        w = self._weights
+        if len(w) == 1:
             return x[-1]
-        if self._hist_x is None:                                 # start: hold the first input
-            self._hist_x = np.repeat(x[:1], n - 1, axis=0)
-            self._hist_s1 = np.repeat(x[:1], n - 1, axis=0)
+        if self._hist_x is None:
+            self._hist_x = np.repeat(x[:1], len(w) - 1, axis=0)
         xs = np.concatenate([self._hist_x, x])
-        s1 = np.lib.stride_tricks.sliding_window_view(xs, n, axis=0).sum(axis=-1) / n
-        s1s = np.concatenate([self._hist_s1, s1])
-        s2 = np.lib.stride_tricks.sliding_window_view(s1s, n, axis=0).sum(axis=-1) / n
-        self._hist_x = xs[-(n - 1):]
-        self._hist_s1 = s1s[-(n - 1):]
-        return s2[-1]
+        self._hist_x = xs[-(len(w) - 1):]
+        return w @ xs[-len(w):]
 
     def _quantise(self, y: np.ndarray) -> None:
         gyro_range, gyro_lsb = gyro_scale(self.regs[SENS_AVG])
@@ -213,8 +220,7 @@ class Adis16405:
         if addr == SMPL_PRD and new != old:
             self._configure_sampling(t_ns)
         elif addr == SENS_AVG and new != old:
-            self._taps = 1 << min(new & 0x7, 6)
-            self._hist_x = self._hist_s1 = None
+            self._set_filter(new)
         elif addr == SLP_CNT and new & 0x1FF:
             # b7:0 sleep for that many 0.5 s; b8 power down: with no RST line wired, off
             # until the world restarts (docs/imu.md)

@@ -17,29 +17,38 @@ CHANNELS = 9              # specific force xyz (m/s²), rate xyz (rad/s), field 
 
 
 class TruthLog:
+    """Each record is written twice, at i and i + capacity, so the last `capacity`
+    records always lie in one slice, in order (no copying to look them up)."""
+
     def __init__(self, capacity: int = 1024):
         self.capacity = capacity
-        self.t_ns = np.zeros(capacity, dtype=np.int64)
-        self.values = np.zeros((capacity, CHANNELS))
+        self.t_ns = np.zeros(2 * capacity, dtype=np.int64)
+        self.values = np.zeros((2 * capacity, CHANNELS))
         self.count = 0                      # records appended so far
 
     def append(self, t_ns: int, accel_m_s2, gyro_rad_s, magn_tesla) -> None:
-        i = self.count % self.capacity
-        if self.count and t_ns <= self.t_ns[(self.count - 1) % self.capacity]:
+        if self.count and t_ns <= self.latest_ns:
             raise ValueError(f"truth at {t_ns} ns is not after the last record")
-        self.t_ns[i] = t_ns
+        i = self.count % self.capacity
         v = self.values[i]
         v[0:3] = accel_m_s2
         v[3:6] = gyro_rad_s
         v[6:9] = magn_tesla
         v[6:9] *= GAUSS_PER_TESLA
+        self.values[i + self.capacity] = v
+        self.t_ns[i] = self.t_ns[i + self.capacity] = t_ns
         self.count += 1
+
+    def _window(self) -> slice:
+        n = min(self.count, self.capacity)
+        start = (self.count - n) % self.capacity
+        return slice(start, start + n)
 
     @property
     def oldest_ns(self) -> int:
         if self.count == 0:
             raise LookupError("no truth recorded yet")
-        return int(self.t_ns[0 if self.count <= self.capacity else self.count % self.capacity])
+        return int(self.t_ns[self._window().start])
 
     @property
     def latest_ns(self) -> int:
@@ -49,12 +58,10 @@ class TruthLog:
 
     def at(self, times_ns: np.ndarray) -> np.ndarray:
         """(k, 9): the latest record at or before each time (sorted, within the ring)."""
-        n = min(self.count, self.capacity)
-        start = self.count - n
-        order = (np.arange(start, self.count) % self.capacity)
-        ts = self.t_ns[order]
+        w = self._window()
+        ts = self.t_ns[w]
         idx = np.searchsorted(ts, times_ns, side="right") - 1
         if len(idx) and idx[0] < 0:
             raise LookupError(f"truth at {int(times_ns[0])} ns is older than the ring "
-                              f"({int(ts[0]) if n else None} ns)")
-        return self.values[order[idx]]
+                              f"({int(ts[0]) if len(ts) else None} ns)")
+        return self.values[w][idx]
