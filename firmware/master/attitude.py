@@ -136,6 +136,7 @@ class Attitude:
         if not self.valid or self.t_ns is None or reading.t_ns <= self.t_ns:
             return
         s = self.settings
+        kp, ki, k_mag, gate = s.kp, s.ki, s.k_mag, s.accel_gate_g
         dt = (reading.t_ns - self.t_ns) * 1e-9
         self.t_ns = reading.t_ns
         self.readings += 1
@@ -151,13 +152,13 @@ class Attitude:
         if body_accel_g is not None:
             ax, ay, az = ax - body_accel_g[0], ay - body_accel_g[1], az - body_accel_g[2]
         an = math.sqrt(ax * ax + ay * ay + az * az)
-        if an > 0 and abs(an - 1.0) < s.accel_gate_g:
+        if an > 0 and abs(an - 1.0) < gate:
             self.accel_used += 1
             ax, ay, az = ax / an, ay / an, az / an
             ex, ey, ez = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux   # a × up
-            k = s.ki * dt
+            k = ki * dt
             bx, by, bz = bx - k * ex, by - k * ey, bz - k * ez
-            wx, wy, wz = wx + s.kp * ex, wy + s.kp * ey, wz + s.kp * ez
+            wx, wy, wz = wx + kp * ex, wy + kp * ey, wz + kp * ez
         # the field in the level frame: its first two rows of R
         m = reading.magn_gauss
         hx = ((1 - 2 * (qy * qy + qz * qz)) * m[0] + 2 * (qx * qy - qw * qz) * m[1]
@@ -171,9 +172,9 @@ class Attitude:
             # heading δ past its reference: turn the estimate on by err about the vertical,
             # and learn the gyro's bias about it from the same error (as the accelerometer
             # does for roll and pitch)
-            c = s.k_mag * err
+            c = k_mag * err
             wx, wy, wz = wx + ux * c, wy + uy * c, wz + uz * c
-            k = s.ki * err * dt
+            k = ki * err * dt
             bx, by, bz = bx - k * ux, by - k * uy, bz - k * uz
         self.bias_rad_s = (bx, by, bz)
         self._turn((wx, wy, wz), dt)

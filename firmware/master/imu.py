@@ -171,7 +171,8 @@ class ImuDriver:
         """Verdicts for the CS6 frames the last queue() sent (transfer time, MISO), in
         order; updates the state and `reading`."""
         plan, self._plan = self._plan, []
-        if plan is _PAIR_PLAN and len(frames) == 2 and all(len(f) == _PAIR_LEN for _t, f in frames):
+        if (plan is _PAIR_PLAN and len(frames) == 2 and len(frames[0][1]) == _PAIR_LEN
+                and len(frames[1][1]) == _PAIR_LEN):
             return self._judge_two_bursts(frames)
         n = min(len(plan), len(frames))
         verdicts = [False] * len(frames)
