@@ -34,10 +34,12 @@ class HostedRun:
 
 
 def run(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
-        progress=lambda t, total: None, interactive: bool = True) -> HostedRun:
+        progress=lambda t, total: None, interactive: bool = True, truth=None) -> HostedRun:
     """Run the scenario with a host. `session` defaults to the far end's, the scenario's
     [host] table, or an empty session; `host` replaces the scripted host (the dashboard's
-    LiveHost, a TCP bridge). The map is built from the bytes that reach the host."""
+    LiveHost, a TCP bridge). The map is built from the bytes that reach the host.
+    `truth(Truth)` sees the world's truth every 100 ms of virtual time (host/truth.py:
+    the dashboard's; reading it leaves the run as it is)."""
     unit = build(opts)
     sc = opts.scenario()
     session = session or getattr(host, "config", None) or sc.host or HostSessionConfig()
@@ -49,8 +51,12 @@ def run(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
     master = MasterNode(unit, link, interactive)
     links = {leg: (LocalLink(lp.on_welcome, lp.on_advance), 0)
              for leg, lp in ((i, LegProcess(i, opts)) for i in range(1, 7))}
+    seen = None
+    if truth is not None:
+        from mrowa.host.truth import Truth
+        seen = lambda gt: truth(Truth.of(gt))    # noqa: E731
     result = lockstep(opts, LocalLink(master.on_welcome, master.on_advance), links, progress,
-                      host=world_host)
+                      host=world_host, truth=seen)
     out = HostedRun(result, master, far, world_host.map)
     out.summary = world_host.finish(opts.out_dir)
     out.summary.update(summary(out))

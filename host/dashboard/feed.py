@@ -3,17 +3,29 @@ bytes by some transport, a growing height map, and a queue of commands to send.
 
 `LiveHost` is a UART endpoint (bus/uart.py) for the in-process hosted run: the wire calls
 receive/transmit from the simulation thread, the HTTP handlers call snapshot/command from
-theirs; one lock guards it all.
+theirs; one lock guards it all. `truth` takes the simulator's truth (host/truth.py) when
+the run can give it, from the simulation thread or the launcher's; the snapshot puts the
+sample taken when the latest telemetry was beside the robot's estimate.
 """
 
 from __future__ import annotations
 
+import math
 import threading
+from collections import deque
 from typing import Any
 
 from mrowa.firmware.protocol import host_messages as M
 from mrowa.host.link import HostClient
 from mrowa.host.mapper import HeightMap
+from mrowa.host.truth import Truth
+
+DEG = 180.0 / math.pi
+TRAIL_POINTS = 1000          # the trail is thinned (every other point kept) past this
+TRUTH_KEPT = 64              # 6.4 s of truth samples at 10 Hz, to pair with the telemetry
+NO_TRUTH = ("the simulator's truth does not reach this dashboard: it steers a robot run "
+            "elsewhere through the robot's link (mrowa host --connect), which carries only "
+            "what the robot knows")
 
 BUTTONS = {
     "forward": M.HostCommand(M.DRIVE, step_mm=30.0, direction_deg=0.0),
@@ -25,8 +37,17 @@ BUTTONS = {
 }
 
 
+def wrap_deg(a: float) -> float:
+    """An angle in degrees into [-180, 180)."""
+    return (a + 180.0) % 360.0 - 180.0
+
+
 class LiveHost:
-    def __init__(self, hmap: HeightMap, heartbeat_ns: int = 500_000_000):
+    """`truth_from`: where the simulator's truth comes from (shown on the page), or None
+    when this dashboard cannot have it."""
+
+    def __init__(self, hmap: HeightMap, heartbeat_ns: int = 500_000_000,
+                 truth_from: str | None = None):
         self.client = HostClient()
         self.map = hmap
         self.lock = threading.Lock()
@@ -36,6 +57,10 @@ class LiveHost:
         self.t_ns = 0
         self.sent: list[str] = []
         self.trail: list[tuple[float, float]] = []
+        self.trail_step_mm = 2.0
+        self.truth_from = truth_from
+        self.truths: deque[Truth] = deque(maxlen=TRUTH_KEPT)
+        self.ended = False
 
     # UART endpoint (simulation thread) ---------------------------------------------
     def receive(self, t_ns: int, data: bytes) -> None:
@@ -45,9 +70,18 @@ class LiveHost:
                 if isinstance(msg, M.TouchdownEvent):
                     self.map.add_event(msg)
                 elif isinstance(msg, M.Telemetry):
-                    x, y = self.map.to_world(msg.pose_mm[0], msg.pose_mm[1])
-                    if not self.trail or abs(self.trail[-1][0] - x) + abs(self.trail[-1][1] - y) > 2:
-                        self.trail.append((round(x, 1), round(y, 1)))
+                    self._extend_trail(*self.map.to_world(msg.pose_mm[0], msg.pose_mm[1]))
+
+    def _extend_trail(self, x: float, y: float) -> None:
+        """The whole path, bounded: a point every trail_step_mm; past TRAIL_POINTS every
+        other point goes and the spacing doubles."""
+        tr = self.trail
+        if tr and abs(tr[-1][0] - x) + abs(tr[-1][1] - y) <= self.trail_step_mm:
+            return
+        tr.append((round(x, 1), round(y, 1)))
+        if len(tr) > TRAIL_POINTS:
+            self.trail = tr[::-2][::-1]          # keeps the newest point
+            self.trail_step_mm *= 2
 
     def transmit(self, t_ns: int) -> bytes:
         with self.lock:
@@ -55,6 +89,16 @@ class LiveHost:
                 self.client.send(M.HostCommand(M.PING))
                 self.next_ping_ns = t_ns + self.heartbeat_ns
             return self.client.take()
+
+    # the simulator's truth (simulation or launcher thread) -------------------------
+    def truth(self, t: Truth) -> None:
+        with self.lock:
+            self.truths.append(t)
+
+    def end(self) -> None:
+        """The run has ended (the page says so; the map and the last telemetry stay)."""
+        with self.lock:
+            self.ended = True
 
     # HTTP side ---------------------------------------------------------------------
     def command(self, name: str) -> None:
@@ -70,9 +114,10 @@ class LiveHost:
             tel = self.client.telemetry
             cells = [[i, j, round(v[1], 1), v[0]] for (i, j), v in self.map.cells.items()]
             out: dict[str, Any] = {"t_ns": self.t_ns, "cell_mm": self.map.cell_mm, "cells": cells,
-                                   "trail": self.trail[-500:], "sent": self.sent[-20:],
+                                   "trail": list(self.trail), "sent": self.sent[-20:],
                                    "host_rx_dropped": self.client.rx_dropped,
-                                   "touchdowns": len(self.client.touchdowns)}
+                                   "touchdowns": len(self.client.touchdowns),
+                                   "ended": self.ended, "attitude": self._attitude(tel)}
             if tel is not None:
                 x, y = self.map.to_world(tel.pose_mm[0], tel.pose_mm[1])
                 out["telemetry"] = {
@@ -80,12 +125,34 @@ class LiveHost:
                     "estop": bool(tel.flags & M.F_ESTOP), "drive": bool(tel.flags & M.F_DRIVE),
                     "pose_ok": bool(tel.flags & M.F_POSE_OK),
                     "x_mm": x, "y_mm": y, "z_mm": tel.pose_mm[2],
-                    "yaw_deg": tel.rpy_rad[2] * 57.29577951308232 + self.map.start[2],
-                    "roll_deg": tel.rpy_rad[0] * 57.29577951308232,
-                    "pitch_deg": tel.rpy_rad[1] * 57.29577951308232,
+                    "yaw_deg": tel.rpy_rad[2] * DEG + self.map.start[2],
+                    "roll_deg": tel.rpy_rad[0] * DEG,
+                    "pitch_deg": tel.rpy_rad[1] * DEG,
                     "commands_ok": tel.commands_ok, "master_rx_dropped": tel.rx_dropped,
                     "legs": [{"flags": g.flags, "phase": g.phase, "q_deg": [v / 100 for v in g.q_cdeg],
                               "crc_errors": g.crc_errors, "rejects": g.rejects,
                               "miso_bad": g.miso_bad} for g in tel.legs],
                 }
             return out
+
+    def _attitude(self, tel: M.Telemetry | None) -> dict[str, Any]:
+        """The robot's estimate (its telemetry: the IMU's roll and pitch, the odometry's
+        yaw, turned into the world by the start's yaw) and the simulator's truth at the
+        same moment: the kept sample nearest the telemetry's time. Degrees; yaw wrapped."""
+        out: dict[str, Any] = {"estimate": None, "truth": None, "truth_from": self.truth_from,
+                               "truth_note": None if self.truth_from else NO_TRUTH}
+        t_ns = None
+        if tel is not None:
+            t_ns = tel.t_ms * 1_000_000
+            out["estimate"] = {"t_ms": tel.t_ms, "roll_deg": tel.rpy_rad[0] * DEG,
+                               "pitch_deg": tel.rpy_rad[1] * DEG,
+                               "yaw_deg": wrap_deg(tel.rpy_rad[2] * DEG + self.map.start[2])}
+        if self.truths:
+            tr = (self.truths[-1] if t_ns is None
+                  else min(self.truths, key=lambda s: abs(s.t_ns - t_ns)))
+            out["truth"] = {"t_ms": round(tr.t_ns / 1e6, 3), "roll_deg": tr.rpy_rad[0] * DEG,
+                            "pitch_deg": tr.rpy_rad[1] * DEG,
+                            "yaw_deg": wrap_deg(tr.rpy_rad[2] * DEG),
+                            "x_mm": tr.position_mm[0], "y_mm": tr.position_mm[1],
+                            "z_mm": tr.position_mm[2]}
+        return out

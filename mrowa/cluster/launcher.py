@@ -101,25 +101,26 @@ def _raise_terminated(signum, _frame):
     raise Terminated(signum)
 
 
-def launch(opts: RunOptions, progress: bool = True, on_start=None) -> RunOutcome:
-    """Run the cluster to its end. `on_start(procs)` (tests) sees the node processes.
+def launch(opts: RunOptions, progress: bool = True, on_start=None, on_truth=None) -> RunOutcome:
+    """Run the cluster to its end. `on_start(procs)` (tests) sees the node processes;
+    `on_truth(Truth)` the world's truth lines (a run with a dashboard, host/truth.py).
     SIGTERM and SIGHUP unwind the run as Ctrl-C does (everything stopped, the run's
     directory and socket removed); an inherited ignored SIGHUP (nohup) stays ignored."""
     opts.scenario()                                # bad input fails here, before any process
     if threading.current_thread() is not threading.main_thread():
-        return _launch(opts, progress, on_start)
+        return _launch(opts, progress, on_start, on_truth)
     previous = {}
     for sig in STOP_SIGNALS:
         if signal.getsignal(sig) is not signal.SIG_IGN:
             previous[sig] = signal.signal(sig, _raise_terminated)
     try:
-        return _launch(opts, progress, on_start)
+        return _launch(opts, progress, on_start, on_truth)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
 
-def _launch(opts: RunOptions, progress: bool, on_start) -> RunOutcome:
+def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None) -> RunOutcome:
     rundir = Path(tempfile.mkdtemp(prefix="mrowa-run-"))
     sock_path = str(rundir / "world.sock")
     config = rundir / "run.json"
@@ -151,7 +152,7 @@ def _launch(opts: RunOptions, progress: bool, on_start) -> RunOutcome:
                 start_new_session=True, env=env))
         if on_start is not None:
             on_start(procs)
-        first_frame = _watch(world, procs, bar)
+        first_frame = _watch(world, procs, bar, on_truth)
         bar.close()
         exits = _reap(procs)
         if not result_path.exists():
@@ -169,9 +170,12 @@ def _launch(opts: RunOptions, progress: bool, on_start) -> RunOutcome:
         shutil.rmtree(rundir, ignore_errors=True)
 
 
-def _watch(world: subprocess.Popen, procs: list[subprocess.Popen], bar: Progress) -> float | None:
-    """Follow the world's progress lines until it exits. Returns the monotonic time at
-    which the world reported the first SPI frame."""
+def _watch(world: subprocess.Popen, procs: list[subprocess.Popen], bar: Progress,
+           on_truth=None) -> float | None:
+    """Follow the world's progress lines until it exits, handing its truth lines to
+    `on_truth`. Returns the monotonic time at which the world reported the first SPI
+    frame."""
+    from mrowa.host.truth import TAG, parse_line
     sel = selectors.DefaultSelector()
     sel.register(world.stdout, selectors.EVENT_READ)
     buf = b""
@@ -191,6 +195,10 @@ def _watch(world: subprocess.Popen, procs: list[subprocess.Popen], bar: Progress
                     bar.update(int(parts[1]), int(parts[2]))
                 elif parts == [b"first-frame"] and first_frame is None:
                     first_frame = time.monotonic()
+                elif parts[:1] == [TAG] and on_truth is not None:
+                    truth = parse_line(line)
+                    if truth is not None:
+                        on_truth(truth)
         if world.poll() is not None:
             return first_frame
 

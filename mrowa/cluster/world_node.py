@@ -128,16 +128,18 @@ def _accept_nodes(listener: socket.socket) -> tuple[socket.socket, dict[int, tup
     return master, legs
 
 
-def run(opts: RunOptions, listener: socket.socket, progress) -> dict:
+def run(opts: RunOptions, listener: socket.socket, progress, truth=None) -> dict:
     master_sock, leg_socks = _accept_nodes(listener)
     listener.close()
-    return lockstep(opts, master_sock, leg_socks, progress, watch_parent=True)
+    return lockstep(opts, master_sock, leg_socks, progress, watch_parent=True, truth=truth)
 
 
 def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
-             watch_parent: bool = False, host: WorldHost | None = None) -> dict:
+             watch_parent: bool = False, host: WorldHost | None = None, truth=None) -> dict:
     """The run itself. `master_sock` and the legs' links need only send(bytes) and
-    recv(n) -> bytes (b"" when closed): sockets, or in-process links (cluster/inprocess)."""
+    recv(n) -> bytes (b"" when closed): sockets, or in-process links (cluster/inprocess).
+    `truth(gt)`, if given, sees the latest ground-truth sample at each progress point
+    (for the dashboard, host/truth.py); it only reads what the run samples anyway."""
     setup = runsetup.build(opts)
     sc = setup.scenario
     quantum = sc.cluster.quantum_ns
@@ -291,6 +293,8 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
                 _sample(world, stats, legs, q, t, setup)
             if t >= next_progress:
                 next_progress += PROGRESS_EVERY_NS
+                if truth is not None and stats.samples:
+                    truth(stats.samples[-1][1])
                 progress(t, end_ns)
             if opts.realtime:
                 lag = t / 1e9 - (time.monotonic() - wall0)
@@ -420,7 +424,11 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         opts = RunOptions.read(args.config)
-        result = run(opts, listener, progress)
+        truth = None
+        if opts.host_port is not None:            # a dashboard watches: the truth for it
+            from mrowa.host.truth import Truth, format_line
+            truth = lambda gt: line(format_line(Truth.of(gt)))   # noqa: E731
+        result = run(opts, listener, progress, truth)
     except InputError as e:
         print(f"world: {e}", file=sys.stderr)
         return 2

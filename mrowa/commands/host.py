@@ -2,8 +2,9 @@
 
 With no `--connect`, the robot is the in-process cluster with the host link attached
 (host/twin.py), paced to the wall clock: the dashboard's buttons go over the emulated
-UART like any host command. The page's address is printed on stdout as
-`dashboard http://127.0.0.1:PORT/`.
+UART like any host command, and the world hands the dashboard its truth (the body's
+real attitude, host/truth.py) to show beside the robot's estimate. The page's address
+is printed on stdout as `dashboard http://127.0.0.1:PORT/`.
 """
 
 from __future__ import annotations
@@ -46,8 +47,11 @@ def run(args) -> int:
                       seed=args.seed, duration_s=args.duration, realtime=not args.fast)
     opts.validate()
     sc = opts.scenario()
-    live = LiveHost(HeightMap(20.0, sc.model.foot_radius_mm,
-                              (sc.initial_pose.x_mm, sc.initial_pose.y_mm, sc.initial_pose.yaw_deg)))
+    hmap = HeightMap(20.0, sc.model.foot_radius_mm,
+                     (sc.initial_pose.x_mm, sc.initial_pose.y_mm, sc.initial_pose.yaw_deg))
+    # --connect: only the robot's link reaches us, and it carries no truth
+    live = LiveHost(hmap, truth_from=None if args.connect else
+                    "the simulator: the world in this process (mrowa host)")
     try:
         server = make_server(live, args.port, sc.geometry)
     except OSError as e:
@@ -58,8 +62,9 @@ def run(args) -> int:
 
     def simulate():
         try:
-            twin.run(opts, host=live, interactive=True)
+            twin.run(opts, host=live, interactive=True, truth=live.truth)
         finally:
+            live.end()
             done.set()
 
     def connect():
@@ -69,6 +74,7 @@ def run(args) -> int:
         except OSError as e:
             print(f"mrowa host: link to 127.0.0.1:{args.connect}: {e}", file=sys.stderr)
         finally:
+            live.end()
             done.set()
     if args.connect is not None and not 1 <= args.connect <= 65535:
         raise InputError(f"argument --connect: must be a port 1..65535, got {args.connect}")

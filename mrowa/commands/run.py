@@ -79,7 +79,8 @@ def _free_port() -> int:
 
 def start_dashboard(opts: RunOptions, http_port: int):
     """The dashboard server, and a pump that connects to the world's bridge once the
-    world listens. Returns the server (its address is printed on stderr)."""
+    world listens. Returns the server (its address is printed on stderr) and the feed,
+    whose `truth` takes the world's truth lines (host/truth.py) from the launcher."""
     import sys
     import threading
     import time
@@ -89,7 +90,8 @@ def start_dashboard(opts: RunOptions, http_port: int):
     from mrowa.host.tcp_client import pump
     sc = opts.scenario()
     p = sc.initial_pose
-    live = LiveHost(HeightMap(20.0, sc.model.foot_radius_mm, (p.x_mm, p.y_mm, p.yaw_deg)))
+    live = LiveHost(HeightMap(20.0, sc.model.foot_radius_mm, (p.x_mm, p.y_mm, p.yaw_deg)),
+                    truth_from="the simulator: the world process's truth lines (mrowa run --dashboard)")
     try:
         server = make_server(live, http_port, sc.geometry)
     except OSError as e:
@@ -106,14 +108,15 @@ def start_dashboard(opts: RunOptions, http_port: int):
             except OSError:
                 time.sleep(0.2)            # the world is not listening yet
     threading.Thread(target=connect, name="host-link", daemon=True).start()
-    return server
+    return server, live
 
 
 def run(args) -> int:
     opts = options(args)
-    server = start_dashboard(opts, args.dashboard) if opts.host_port is not None else None
+    server, live = start_dashboard(opts, args.dashboard) if opts.host_port is not None else (None, None)
     try:
-        outcome = launch(opts, progress=not args.no_progress and not args.json)
+        outcome = launch(opts, progress=not args.no_progress and not args.json,
+                         on_truth=live.truth if live is not None else None)
     finally:
         if server is not None:
             server.shutdown()
