@@ -1,13 +1,18 @@
 """The dashboard in a real headless Chromium (Debian's /usr/bin/chromium, driven by
 Playwright's Python API; no browser download): the page loads, the robot moves on it,
-a button changes the robot's motion, a screenshot is saved."""
+a button changes the robot's motion, the attitude panel shows the robot's estimate
+beside the simulator's truth and they agree, the map view holds every mapped cell once
+the map has outgrown the top view, a screenshot is saved.
+
+The run is `mrowa host --fast` (not paced to the wall clock), so the waits below are
+for conditions on the page; each also ends when the run does (the page says so), and
+the timeout is only a guard against a hang."""
 
 import os
 import re
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -15,19 +20,26 @@ import pytest
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+HANG_MS = 600_000           # a hang guard, not a bound: the run's end fails the test first
+AGREE_DEG = 2.0             # estimate vs truth, roll, pitch and yaw
 
-pytestmark = pytest.mark.skipif(
-    not os.path.exists(CHROMIUM),
-    reason="SKIPPED LOUDLY: no Debian chromium at /usr/bin/chromium "
-           "(apt-get install -y chromium chromium-driver; .ci/run does it)")
+
+@pytest.fixture(autouse=True)
+def chromium():
+    if not os.path.exists(CHROMIUM):
+        why = ("NO DEBIAN CHROMIUM at /usr/bin/chromium: the dashboard's browser test did not "
+               "run (apt-get install -y chromium chromium-driver; .ci/run does it)")
+        if os.environ.get("CI") == "true":
+            pytest.fail(why)
+        pytest.skip("SKIPPED LOUDLY: " + why)
 
 
 @pytest.fixture
 def dashboard(tmp_path):
     sc = tmp_path / "idle.toml"
     sc.write_text('commands = []\n[scenario]\nduration_s = 120\n')
-    proc = subprocess.Popen([sys.executable, "-m", "mrowa", "host", str(sc), "--port", "0"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, "-m", "mrowa", "host", str(sc), "--port", "0", "--fast"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     line = proc.stdout.readline()
     m = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
     assert m, f"no dashboard address in {line!r}"
@@ -36,9 +48,36 @@ def dashboard(tmp_path):
     proc.wait(timeout=10)
 
 
-def robot_xy(page):
-    return (float(page.get_attribute("#robot", "data-x")),
-            float(page.get_attribute("#robot", "data-y")))
+def wait_for(page, condition: str, what: str) -> None:
+    """Wait until the JS expression `condition` holds, or the run ends (a failure)."""
+    page.wait_for_function(f"(() => ({condition}) || /ended/.test(document.querySelector('#ended').textContent))()",
+                           timeout=HANG_MS)
+    assert page.evaluate(f"() => !!({condition})"), f"the run ended before {what}"
+
+
+def robot_y(page) -> float:
+    return float(page.get_attribute("#robot", "data-y"))
+
+
+def attitude_agrees(page, when: str) -> dict:
+    """The panel's numbers (one snapshot, read at once): an estimate and a truth for the
+    same moment, within AGREE_DEG on each axis."""
+    a = page.evaluate("() => ({...document.querySelector('#attitude').dataset})")
+    for k in ("Roll", "Pitch", "Yaw"):
+        est, truth, diff = float(a["est" + k]), float(a["truth" + k]), float(a["diff" + k])
+        assert abs(diff) <= AGREE_DEG, f"{when}: {k.lower()} estimate {est}° vs truth {truth}°"
+    assert abs(float(a["truthT"]) - float(a["estT"])) <= 100, f"{when}: times {a}"
+    return a
+
+
+# every drawn cell's box against the view's box, in screen pixels (what is on the canvas)
+CELLS_OUTSIDE = """(view, cells) => {
+  const box = document.querySelector(view).getBoundingClientRect();
+  const rects = [...document.querySelectorAll(cells)];
+  const out = rects.filter(r => { const b = r.getBoundingClientRect();
+    return b.left < box.left - 0.5 || b.right > box.right + 0.5 || b.top < box.top - 0.5 || b.bottom > box.bottom + 0.5; });
+  return {n: rects.length, outside: out.length};
+}"""
 
 
 def test_dashboard_in_chromium(dashboard, tmp_path):
@@ -46,26 +85,51 @@ def test_dashboard_in_chromium(dashboard, tmp_path):
     with sync_api.sync_playwright() as p:
         # launch() gives Chromium a fresh, empty temporary profile itself
         browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        page = browser.new_page(viewport={"width": 1200, "height": 700})
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
         page.goto(dashboard)
         assert "MRÓWA" in page.title()
-        page.wait_for_selector("#robot[data-y]", timeout=15_000)
+        page.wait_for_selector("#robot[data-y]", timeout=HANG_MS)
         assert page.locator("circle.foot").count() == 6
-        x0, y0 = robot_xy(page)
+        assert page.locator("#legs tbody tr").count() == 6
+        # standing: the estimate beside the simulator's truth, labelled as such
+        wait_for(page, "document.querySelector('#attitude').dataset.truthRoll !== undefined",
+                 "the truth reached the page")
+        attitude_agrees(page, "standing")
+        assert "simulator" in page.text_content("#truthnote")
+        assert page.locator("#bar-roll .est").count() == 1 and page.locator("#bar-roll .truth").count() == 1
+        y0 = robot_y(page)
         assert page.get_attribute("#pose", "data-drive") == "0"
         page.click("#forward")                            # the button changes the motion
-        page.wait_for_function("document.querySelector('#pose').dataset.drive === '1'",
-                               timeout=10_000)
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and robot_xy(page)[1] - y0 < 40:
-            page.wait_for_timeout(300)
-        x1, y1 = robot_xy(page)
-        assert y1 - y0 >= 40, f"the robot did not move forward on the page: {y0} -> {y1}"
+        wait_for(page, "document.querySelector('#pose').dataset.drive === '1'", "drive mode")
+        for k in (1, 2, 3):                               # walking: every 100 mm
+            wait_for(page, f"+document.querySelector('#robot').dataset.y >= {y0 + 100 * k}",
+                     f"the robot walked {100 * k} mm")
+            attitude_agrees(page, f"walking, {100 * k} mm")
         assert page.locator("#cells rect").count() > 6    # the map grew under it
+        # walk on until the map has outgrown the old, robot-centred view ...
+        wait_for(page, f"({CELLS_OUTSIDE})('#top', '#cells rect').outside > 0",
+                 "the map outgrew the top view")
+        # ... and the map view still draws every cell, the robot and its path inside it
+        got = page.evaluate(f"""() => {{
+            const f = {CELLS_OUTSIDE};
+            return {{cells: f('#map', '#mapcells rect'), drawn: +document.querySelector('#map').dataset.cells,
+                     robot: f('#map', '#maprobot polygon'), trail: f('#map', '#maptrail'),
+                     top: document.querySelectorAll('#cells rect').length,
+                     lo: document.querySelector('#mapscale').dataset.lo,
+                     hi: document.querySelector('#mapscale').dataset.hi,
+                     labels: document.querySelector('#scalelo').textContent + ' ' + document.querySelector('#scalehi').textContent}};
+        }}""")
+        assert got["cells"]["n"] == got["drawn"] == got["top"] > 6, got
+        assert got["cells"]["outside"] == 0, f"map cells drawn outside the map view: {got}"
+        assert got["robot"] == {"n": 1, "outside": 0} and got["trail"] == {"n": 1, "outside": 0}, got
+        assert float(got["lo"]) < float(got["hi"]) and got["labels"].count("mm") == 2, got
+        attitude_agrees(page, "walking, map outgrew the top view")
         page.click("#stop")
-        page.wait_for_function("document.querySelector('#pose').dataset.drive === '0'",
-                               timeout=10_000)
+        wait_for(page, "document.querySelector('#pose').dataset.drive === '0'", "the stop")
         out = Path(os.environ.get("MROWA_SCREENSHOT_DIR", tmp_path)) / "dashboard.png"
-        page.screenshot(path=str(out))
+        page.screenshot(path=str(out), full_page=True)
         browser.close()
+    assert not errors, errors
     assert out.stat().st_size > 0
