@@ -184,6 +184,22 @@ def _children_of(pid):
     return [int(x) for x in out.stdout.split()]
 
 
+def _world_took_every_node(launcher_pid) -> bool:
+    """The world has accepted all seven nodes: its listening socket (its run folder's
+    world.sock, flagged __SO_ACCEPTCON in /proc/net/unix) is closed, the run under way."""
+    for child in _children_of(launcher_pid):
+        try:
+            cmd = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"mrowa.cluster.world_node" in cmd:
+            sock = os.path.join(os.path.dirname(cmd[cmd.index(b"--config") + 1].decode()), "world.sock")
+            listening = [ln for ln in Path("/proc/net/unix").read_text().splitlines()[1:]
+                         if ln.split()[-1] == sock and int(ln.split()[3], 16) & 0x10000]
+            return not listening
+    return False
+
+
 def test_kill_9_of_a_leg_halts_the_robot_and_exits_1_naming_the_node(short_walk, tmp_path):
     sc = scenario(tmp_path, "long", 30.0, "[[commands]]\nat_s = 0.2\nwalk_mm = 600.0\n")
     p = subprocess.Popen([sys.executable, "-m", "mrowa", "run", sc, "--json", "--no-progress"],
@@ -200,11 +216,13 @@ def test_kill_9_of_a_leg_halts_the_robot_and_exits_1_naming_the_node(short_walk,
                 leg_pid = child
         time.sleep(0.2)
     assert leg_pid is not None
-    time.sleep(1.5)
+    while p.poll() is None and not _world_took_every_node(p.pid):   # not before leg 3 is in
+        time.sleep(0.1)
     os.kill(leg_pid, signal.SIGKILL)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 1
     assert "leg 3" in err
+    assert out, err[-1500:]
     r = json.loads(out)
     assert r["dead_legs"] == [3]
     assert any("master stopped the walk" in x for x in r["problems"])

@@ -148,7 +148,10 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
     welcome = nodelink.pack_welcome(quantum)
     master_sock.send(welcome)
     for leg in legs.values():
-        leg.sock.send(welcome)
+        try:
+            leg.sock.send(welcome)
+        except OSError:          # a leg that died in start-up: booked dead once the wire is up
+            leg.alive = False
 
     world = setup.world()
     ledger = Ledger()
@@ -176,6 +179,9 @@ def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
     problems: list[str] = []
     q, qd, contact = world.current_arrays()
     torque = np.zeros((6, 3))
+    for leg in legs.values():
+        if not leg.alive:
+            _leg_died(leg, 0, wire, torque)
     t = 0
     master_state = nodelink.MASTER_STANDING
     master_idle_until = 0
