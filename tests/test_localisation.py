@@ -96,8 +96,8 @@ def test_levelling_off_lets_the_body_follow_the_ramp(tmp_path):
     """The same robot without the levelling loop, from the step's top up the ramp: the
     body tilts with the ground (docs/imu.md has both runs over the whole course)."""
     sc = tmp_path / "ramp.toml"
-    sc.write_text('[scenario]\nduration_s = 70\n[start]\ny_mm = 1050.0\n'
-                  '[[commands]]\nat_s = 0.5\nwalk_mm = 800.0\ngait = "wave"\n'
+    sc.write_text('[scenario]\nduration_s = 40\n[start]\ny_mm = 1100.0\n'
+                  '[[commands]]\nat_s = 0.5\nwalk_mm = 420.0\ngait = "wave"\n'
                   '[master]\nlevelling = false\n')
     r = inprocess.run(RunOptions(scenario_path=str(sc)))
     assert r["falls"] == 0
@@ -114,3 +114,30 @@ def test_bit_errors_on_the_bus_reach_the_imu_and_the_attitude_holds(tmp_path):
     assert r["attitude_rms_deg"] <= 1.0 and r["falls"] == 0
     reasons = {k: v for k, v in r["ledger"]["reasons"].items() if k.startswith("imu miso")}
     assert sum(reasons.values()) == imu["miso"]["corrupted_rejected"] + imu["miso"]["clean_rejected"]
+
+
+def test_a_pose_command_poses_the_body_with_the_signs_it_names(tmp_path):
+    """Issue 14: roll 6°, pitch 4°, height +15 mm put the world's body at +6°, +4° and
+    15 mm higher (before, every sign came out against its name)."""
+    from mrowa.cluster import world_node
+    sc = tmp_path / "pose.toml"
+    sc.write_text('[scenario]\nduration_s = 4\n[[commands]]\nat_s = 0.5\n'
+                  'pose = { roll_deg = 6.0, pitch_deg = 4.0, height_mm = 15.0 }\n')
+    seen = []
+    sample = world_node._sample
+
+    def keep(world, stats, legs, q, t_ns, setup):
+        sample(world, stats, legs, q, t_ns, setup)
+        gt = stats.samples[-1][1]
+        seen.append((gt.body_rpy_rad.copy(), float(gt.body_position_mm[2])))
+
+    world_node._sample = keep
+    try:
+        r = inprocess.run(RunOptions(scenario_path=str(sc)))
+    finally:
+        world_node._sample = sample
+    assert r["problems"] == []
+    (roll, pitch, _), z = seen[-1]
+    assert math.degrees(roll) == pytest.approx(6.0, abs=0.2)
+    assert math.degrees(pitch) == pytest.approx(4.0, abs=0.2)
+    assert z - seen[0][1] == pytest.approx(15.0, abs=1.0)

@@ -139,7 +139,7 @@ def test_the_stance_acceleration_is_the_second_difference_of_the_standing_target
         acc, n = np.zeros(3), 0
         for leg, g in enumerate(p.legs, start=1):
             segs = [(p.segment(leg, tt), tt) for tt in (t - h, t, t + h)]
-            if all(s.standing or (s.phase in gait.ON_GROUND and s.t1 <= tt) for s, tt in segs):
+            if all(s.standing for s, _tt in segs):
                 pts = [leg_to_robot(g, p.target(leg, tt)[0]) for tt in (t - h, t, t + h)]
                 acc += pts[0] - 2 * pts[1] + pts[2]
                 n += 1

@@ -272,7 +272,6 @@ class WalkPlanner:
         ax = ay = az = 0.0
         n = 0
         t_lo, t_hi = t_ns - h_ns, t_ns + h_ns
-        on_ground = gait.ON_GROUND
         progress = self.progress
         for i, leg in enumerate(self.legs):
             segs = self.segments[i]
@@ -281,12 +280,10 @@ class WalkPlanner:
             s_lo = s_mid if s_mid.t0 <= t_lo else segs[self._index(segs, t_lo)]
             s_hi = s_mid if k + 1 == len(segs) or segs[k + 1].t0 > t_hi else \
                 segs[self._index(segs, t_hi)]
-            if not (s_lo.phase in on_ground and s_mid.phase in on_ground and s_hi.phase in on_ground):
+            if not (s_lo.standing and s_mid.standing and s_hi.standing):
+                # a foot that lifts, lowers or has just landed in the window is no
+                # measure of the body's stroke (a landed foot holds while others push)
                 continue
-            if ((s_lo.from_phase not in on_ground and s_lo.t1 > t_lo)
-                    or (s_mid.from_phase not in on_ground and s_mid.t1 > t_ns)
-                    or (s_hi.from_phase not in on_ground and s_hi.t1 > t_hi)):
-                continue                           # landing during the window
             if s_lo is s_mid and s_mid is s_hi:    # one straight move: its profile alone
                 if t_hi <= s_mid.t1:
                     # the smoothstep is a cubic in t: its second difference over ±h is its
