@@ -60,10 +60,13 @@ def test_p9_3_frame_log_fields(tmp_path):
 SIGROK = shutil.which("sigrok-cli")
 
 
-def _decode(vcd, cs, line):
+def _decode(vcd, cs, line, mode=0):
+    cpol, cpha = mode >> 1, mode & 1
     out = subprocess.run(
-        [SIGROK, "-I", "vcd", "-i", str(vcd), "-P",
-         f"spi:clk=SCLK:mosi=MOSI:miso=MISO:cs=CS{cs}:cpol=0:cpha=0:bitorder=msb-first",
+        # idle stretches cut to 10 µs: the samples are the VCD's nanoseconds, and a
+        # trace with the IMU's 20 ms ticks in it would be 10⁹ of them, mostly idle
+        [SIGROK, "-I", "vcd:compress=10000", "-i", str(vcd), "-P",
+         f"spi:clk=SCLK:mosi=MOSI:miso=MISO:cs=CS{cs}:cpol={cpol}:cpha={cpha}:bitorder=msb-first",
          "-B", f"spi={line}"], capture_output=True, timeout=60)
     assert out.returncode == 0, out.stderr.decode()
     return out.stdout
@@ -85,3 +88,64 @@ def test_p9_3_vcd_decodes_to_the_frame_log(tmp_path):
     # the run had faults in it, so the check covered damaged and short frames too
     assert any(len(r["miso"]) < 34 for r in rows)
     assert any(r["mosi"] != r["sent_mosi"] for r in rows)
+
+
+@pytest.mark.skipif(SIGROK is None, reason="SIGROK-CLI IS NOT INSTALLED: the VCD decode check "
+                    "did not run (apt-get install sigrok-cli; .ci/run installs it)")
+def test_p9_3_the_imu_on_cs6_decodes_in_mode_3_beside_the_legs_in_mode_0(tmp_path):
+    """The IMU's transfers (SPI mode 3, SCLK idling high, 16-bit words) and the legs'
+    (mode 0) in one VCD: sigrok reads each chip-select in its own mode back to the log."""
+    from mrowa.cluster.runsetup import CS_MODES
+    from mrowa.cluster.world_node import IMU_GAP_NS
+    from mrowa.firmware.master.imu import IMU_CS, ImuDriver
+    from mrowa.plant.imu.adis16405 import Adis16405
+    from mrowa.plant.imu.truth import G_M_S2, TruthLog
+
+    truth = TruthLog(capacity=2000)
+    for k in range(1500):
+        truth.append(k * 1_000_000, (0.0, 0.0, G_M_S2), (0.0, 0.0, 0.0), (0.0, 0.19e-4, -0.46e-4))
+    w = SpiWire(CODEC.frame_len, codec=CODEC, cs_modes=CS_MODES)
+    w.attach(0, LegEndpoint(1, CODEC))
+    w.attach(IMU_CS, Adis16405(truth, 3, bit_rate_hz=w.rate_of(IMU_CS)))
+    driver, link = ImuDriver(), LegLink(1, CODEC)
+    with TraceDir(tmp_path) as tr:
+        w.tracers.append(tr)
+        back = []
+        for tick in range(60):                   # 1.2 s: past the part's start-up, reading
+            t = tick * 20_000_000
+            driver.judge(back)
+            back = []
+            r = w.transfer(0, link.request(C.Nop()), t + 100_000)
+            t_x = r.end_ns + 50_000
+            for frame in driver.queue(t):
+                r = w.transfer(IMU_CS, frame, t_x)
+                back.append((r.t_ns, r.miso))
+                t_x = r.end_ns + IMU_GAP_NS
+    assert driver.state == "run"
+    rows = [json.loads(line) for line in (tmp_path / FRAMES_NAME).read_text().splitlines()]
+    vcd = tmp_path / VCD_NAME
+    for cs in (0, IMU_CS):
+        mine = [r for r in rows if r["cs_seen"] >> cs & 1]
+        assert mine, f"CS{cs} never selected"
+        mode = CS_MODES[cs][0] if cs in CS_MODES else 0
+        assert mode == (3 if cs == IMU_CS else 0)
+        for line in ("mosi", "miso"):
+            want = b"".join(bytes.fromhex(r[line]) for r in mine)
+            assert _decode(vcd, cs, line, mode) == want, f"CS{cs} {line.upper()}"
+    # the mode is on the wire: SCLK idles high as CS6 falls (CPOL 1), low as CS0 falls
+    assert _sclk_at_select(vcd) == {"CS0": {0}, "CS6": {1}}
+
+
+def _sclk_at_select(vcd):
+    """Each chip-select's falls in a VCD, and the levels SCLK had at them."""
+    names, level, seen = {}, {}, {}
+    for line in vcd.read_text().splitlines():
+        if line.startswith("$var"):
+            _, _, _, ident, name, _ = line.split()
+            names[ident] = name
+        elif line[:1] in "01" and line[1:] in names:
+            name, v = names[line[1:]], int(line[0])
+            if name.startswith("CS") and v == 0 and level.get(name) == 1:
+                seen.setdefault(name, set()).add(level["SCLK"])
+            level[name] = v
+    return seen

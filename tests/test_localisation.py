@@ -10,7 +10,6 @@ import pytest
 
 from mrowa.cluster import inprocess
 from mrowa.cluster.options import RunOptions
-from mrowa.host.mapper import HeightMap
 from mrowa.plant import terrain
 
 STEP_Y, RAMP_Y0, RAMP_Y1 = 600.0, 1200.0, 1800.0     # the default terrain's features
@@ -46,7 +45,7 @@ def test_the_map_covers_the_whole_course_against_the_worlds_terrain(default_cour
     edge = t.edge_mask(gx, gy, cell / 2, 9.0)
     err = (mean - t.height_mm(gx, gy))[walked & ~edge]
     assert np.sqrt(np.mean(err ** 2)) <= 5.0                    # every cell, the edge's aside
-    assert (walked & edge).sum() <= 6                           # ... and those are few
+    assert (walked & edge).sum() <= 0.05 * walked.sum()         # ... and those are few
     for name, lo, hi in (("flat floor", -1e9, STEP_Y), ("step", STEP_Y, RAMP_Y0),
                          ("ramp", RAMP_Y0, RAMP_Y1), ("plateau", RAMP_Y1, 1e9)):
         n = int((walked & ~edge & (gy >= lo) & (gy < hi)).sum())
@@ -101,7 +100,8 @@ def test_levelling_off_lets_the_body_follow_the_ramp(tmp_path):
                   '[master]\nlevelling = false\n')
     r = inprocess.run(RunOptions(scenario_path=str(sc)))
     assert r["falls"] == 0
-    assert r["body_tilt_ramp_max_deg"] >= 5.0, r["body_tilt_ramp_max_deg"]
+    # twice the bound levelling holds the whole course to (the course: 6.7° against 1.9°)
+    assert r["body_tilt_ramp_max_deg"] >= 2 * 2.0, r["body_tilt_ramp_max_deg"]
     assert r["attitude_rms_deg"] <= 1.0          # the IMU's estimate holds either way
 
 

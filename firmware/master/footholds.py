@@ -29,6 +29,9 @@ class Footholds:
     deadband_mm: float = 0.0                     # a foothold this close to the last is the same
     reach_mm_per_s: float = 50.0                 # a foot still not down when its lowering ends
     reach_max_mm: float = 12.0                   # reaches on, this fast and this far
+    predict_margin_mm: float = 2.0               # a lowering expects its ground this far below
+    predict_fit_mm: float = 2.0                  # the plane the standing feet fit, this well
+    predict_max_mm: float = 15.0                 # and raises the expectation this much at most
     offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(6))
     body_lift_mm: float = 0.0
     _searching: list = field(default_factory=lambda: [False] * 6)
@@ -37,6 +40,7 @@ class Footholds:
     _contact: list = field(default_factory=lambda: [False] * 6)   # the switch, as last reported
     _switch_seen: list = field(default_factory=lambda: [False] * 6)   # it has ever closed
     _reach: np.ndarray = field(default_factory=lambda: np.zeros(6))   # how far it reached on
+    _q_cdeg: list = field(default_factory=lambda: [None] * 6)    # the joints, as last reported
     touchdowns: list = field(default_factory=list)               # (leg, z in O_i) as they happen
     # a measured foot (O_i) in the plan's frame: with levelling, turned level by the IMU
     to_plan: Callable = field(default=lambda leg, p: p)
@@ -48,6 +52,7 @@ class Footholds:
         contact = bool(status.flags & C.Flag.FOOT_CONTACT)
         self._contact[i] = contact
         self._switch_seen[i] |= contact
+        self._q_cdeg[i] = status.q_cdeg
         if not contact:
             self._left_ground[i] = True
             return
@@ -84,6 +89,7 @@ class Footholds:
                 self._lowering[i] = seg
                 self._searching[i] = True
                 self._reach[i] = 0.0
+                self._expect_ground(i, seg.b)
         elif self._lowering[i] is not None and seg.phase in (2, 3, 4):
             if self._searching[i]:                   # came down without touching: stand low
                 self.offset_mm[i] -= self.search_mm + self._reach[i]
@@ -99,6 +105,32 @@ class Footholds:
             z -= self.search_mm * u + self._reach[i]
         target = np.array([p_plan[0], p_plan[1], z])
         return self.reachable(leg, target, p_plan) if check else target
+
+    def _expect_ground(self, i: int, p_end) -> None:
+        """On a slope the last foothold is the wrong guess: a foot a step further up a
+        10° ramp meets its ground ~10 mm early, still lowering fast, and the jolt tips
+        the body (docs/imu.md). Where the standing feet lie on one plane (a ramp, not a
+        step's edge), the lowering expects its ground on that plane, a little below."""
+        pts = []
+        for j in range(6):
+            if (j == i or not self._contact[j] or self._searching[j]
+                    or self._lowering[j] is not None or self._q_cdeg[j] is None):
+                continue
+            leg = self.legs[j]
+            p = self.to_plan(leg, kinematics.fk(leg, np.radians([v / 100.0 for v in self._q_cdeg[j]])))
+            pts.append((*_in_body(leg, p), self.offset_mm[j]))
+        if len(pts) < 4:                             # three fit any plane: no evidence
+            return
+        a = np.array([(1.0, x, y) for x, y, _ in pts])
+        h = np.array([o for _, _, o in pts])
+        coef, *_ = np.linalg.lstsq(a, h, rcond=None)
+        if np.max(np.abs(a @ coef - h)) > self.predict_fit_mm:
+            return
+        x, y = _in_body(self.legs[i], p_end)
+        want = float(coef[0] + coef[1] * x + coef[2] * y) - self.predict_margin_mm
+        now = self.offset_mm[i]
+        if want > now:
+            self.offset_mm[i] = min(want, now + self.predict_max_mm)
 
     def reachable(self, leg: int, target: np.ndarray, p_plan: np.ndarray) -> np.ndarray:
         """Never send what the leg cannot take: pull the target back toward `p_plan`
@@ -125,3 +157,11 @@ class Footholds:
         want = float(np.mean(self.offset_mm))
         step = max(-self.body_rate_mm, min(self.body_rate_mm, want - self.body_lift_mm))
         self.body_lift_mm += step
+
+
+def _in_body(leg, p) -> tuple[float, float]:
+    """A point's x, y in O_R (Eq. (1): O_i turned by π where the leg is, then moved)."""
+    x, y = float(p[0]), float(p[1])
+    if leg.rot_z_pi:
+        x, y = -x, -y
+    return x + leg.l1_mm, y + leg.l2_mm
