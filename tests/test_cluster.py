@@ -56,6 +56,9 @@ def test_same_seed_same_digest_and_another_seed_another_with_faults(short_walk):
     assert clean1[1]["digest"] == clean2[1]["digest"]
     assert c[1]["digest"] != a[1]["digest"]
     assert a[1]["ledger"]["totals"]["corrupted_rejected"] > 0
+    # the IMU on CS6 is in every one of them, its transfers in the digest (issue 14)
+    assert all(r[1]["ledger"]["imu"]["miso"]["frames"] > 0 for r in (a, b, c, clean1, clean2))
+    assert a[1]["ledger"]["imu"]["miso"]["corrupted_rejected"] > 0
 
 
 def test_summary_fields_and_ledger_invariant(short_walk):
