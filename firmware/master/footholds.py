@@ -118,7 +118,7 @@ class Footholds:
                 continue
             leg = self.legs[j]
             p = self.to_plan(leg, kinematics.fk(leg, np.radians([v / 100.0 for v in self._q_cdeg[j]])))
-            pts.append((*_in_body(leg, p), self.offset_mm[j]))
+            pts.append((*kinematics.leg_to_robot(leg, p)[:2], self.offset_mm[j]))
         if len(pts) < 4:                             # three fit any plane: no evidence
             return
         a = np.array([(1.0, x, y) for x, y, _ in pts])
@@ -126,7 +126,7 @@ class Footholds:
         coef, *_ = np.linalg.lstsq(a, h, rcond=None)
         if np.max(np.abs(a @ coef - h)) > self.predict_fit_mm:
             return
-        x, y = _in_body(self.legs[i], p_end)
+        x, y = kinematics.leg_to_robot(self.legs[i], p_end)[:2]
         want = float(coef[0] + coef[1] * x + coef[2] * y) - self.predict_margin_mm
         now = self.offset_mm[i]
         if want > now:
@@ -158,10 +158,3 @@ class Footholds:
         step = max(-self.body_rate_mm, min(self.body_rate_mm, want - self.body_lift_mm))
         self.body_lift_mm += step
 
-
-def _in_body(leg, p) -> tuple[float, float]:
-    """A point's x, y in O_R (Eq. (1): O_i turned by π where the leg is, then moved)."""
-    x, y = float(p[0]), float(p[1])
-    if leg.rot_z_pi:
-        x, y = -x, -y
-    return x + leg.l1_mm, y + leg.l2_mm
