@@ -150,9 +150,9 @@ def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="with body levelling (issue 14) 12 of 9001 ticks dip below "
+@pytest.mark.xfail(strict=True, reason="with body levelling (issue 14) 12 of 8645 ticks dip below "
                    "zero, the least -11.4 mm: two or three feet touch, the others stand 1-1.5 mm "
-                   "off the ground (docs/cluster.md); levelling off, none below +20.2 mm")
+                   "off the ground (docs/cluster.md); levelling off, 42 ticks, -58.7 mm")
 def test_default_scenario_stability_margin_never_below_zero(default_course):
     """The wave gait over the step and the ramp (five feet down), with the leg stopping a
     landing foot at its switch (P5.3.2): measured 0 of 8796 ticks, at least 4.3 mm, before
@@ -299,3 +299,15 @@ def test_bad_run_arguments_exit_2_naming_them(tmp_path):
     p = subprocess.run([sys.executable, "-m", "mrowa", "run", str(bad)], capture_output=True,
                        text=True, timeout=60)
     assert p.returncode == 2 and "bus.crc" in p.stderr and str(bad) in p.stderr
+
+
+def test_the_printed_summary_has_the_attitude_and_the_imus_ledger_rows(tmp_path):
+    sc = scenario(tmp_path, "stand", 2.0, "")
+    p = subprocess.run([sys.executable, "-m", "mrowa", "run", sc, "--no-progress"],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    tilt = [x for x in lines if x.startswith("body tilt max ")]
+    assert len(tilt) == 1 and "the IMU's attitude against the truth: roll/pitch RMS" in tilt[0], lines
+    imu_rows = [x.split() for x in lines if x.split()[:1] == ["imu"]]
+    assert [r[1] for r in imu_rows] == ["mosi", "miso"] and int(imu_rows[1][2]) > 0, lines

@@ -92,16 +92,16 @@ def test_the_imu_is_on_cs6_of_the_wire(default_course):
 
 
 def test_levelling_off_lets_the_body_follow_the_ramp(tmp_path):
-    """The same robot without the levelling loop, from the step's top up the ramp: the
-    body tilts with the ground (docs/imu.md has both runs over the whole course)."""
+    """The same robot without levelling, from the step's top up the ramp: the body
+    tilts with the ground (docs/imu.md has both runs over the whole course)."""
     sc = tmp_path / "ramp.toml"
     sc.write_text('[scenario]\nduration_s = 40\n[start]\ny_mm = 1100.0\n'
                   '[[commands]]\nat_s = 0.5\nwalk_mm = 420.0\ngait = "wave"\n'
                   '[master]\nlevelling = false\n')
     r = inprocess.run(RunOptions(scenario_path=str(sc)))
     assert r["falls"] == 0
-    # twice the bound levelling holds the whole course to (the course: 6.7° against 1.9°)
-    assert r["body_tilt_ramp_max_deg"] >= 2 * 2.0, r["body_tilt_ramp_max_deg"]
+    # the ramp's 10°, where levelling holds the whole course within 2° (measured 10.2°)
+    assert 8.0 <= r["body_tilt_ramp_max_deg"] <= 12.0, r["body_tilt_ramp_max_deg"]
     assert r["attitude_rms_deg"] <= 1.0          # the IMU's estimate holds either way
 
 

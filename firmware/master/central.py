@@ -34,6 +34,12 @@ ACCEL_WINDOW_LAG_NS = 19_000_000     # ... and its centre before the read (imu.I
 PLAN_MEMORY_NS = 100_000_000         # the plan is kept this far back (the IMU's window)
 
 
+# without levelling, the footholds drift to their mean over this many gait ticks (1 s):
+# the body settles parallel to the ground its feet stand on, as a walker without an
+# attitude reference does (kept as they touched, the body kept whatever tilt it had:
+# 5-6.7° up the 10° ramp and 4.4° on the plateau after it; docs/imu.md)
+FOLLOW_GROUND_TICKS = 50
+
 @dataclass(frozen=True)
 class MasterSettings:
     gait_tick_ns: int = 20_000_000
@@ -84,6 +90,8 @@ class CentralUnit:
         self.levelling = Levelling(enabled=settings.levelling)
         if settings.levelling:          # the footholds in the level frame (levelling.py)
             self.footholds.to_plan = self._body_to_level
+        else:                           # the body parallel to the ground under its feet
+            self.footholds.follow_ground_ticks = FOLLOW_GROUND_TICKS
         self._reading_t: int | None = None
         self._tilt_rot = None                # the estimate's tilt as a rotation, cached
         self._calibration_wait_ns = 0

@@ -32,6 +32,9 @@ class Footholds:
     predict_margin_mm: float = 2.0               # a lowering expects its ground this far below
     predict_fit_mm: float = 2.0                  # the plane the standing feet fit, this well
     predict_max_mm: float = 15.0                 # and raises the expectation this much at most
+    follow_ground_ticks: int = 0                 # > 0: the footholds drift to their mean with
+                                                 # this time constant, the body parallel to the
+                                                 # ground (a walker without levelling)
     offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(6))
     body_lift_mm: float = 0.0
     _searching: list = field(default_factory=lambda: [False] * 6)
@@ -155,6 +158,8 @@ class Footholds:
     def tick(self) -> None:
         """Once per gait tick: the body follows the mean foothold, slowly."""
         want = float(np.mean(self.offset_mm))
+        if self.follow_ground_ticks:
+            self.offset_mm += (want - self.offset_mm) / self.follow_ground_ticks
         step = max(-self.body_rate_mm, min(self.body_rate_mm, want - self.body_lift_mm))
         self.body_lift_mm += step
 

@@ -166,11 +166,22 @@ def print_summary(r: dict) -> None:
     if r.get("max_foot_error_mm") is not None:
         print(f"foot tracking: max error {r['max_foot_error_mm']:.1f} mm; corrupted commands "
               f"that reached a joint: {r['corrupted_commands_applied']}")
+    if r.get("body_tilt_max_deg") is not None:
+        ramp = r.get("body_tilt_ramp_max_deg")
+        att = ("none compared" if r.get("attitude_rms_deg") is None else
+               f"roll/pitch RMS {r['attitude_rms_deg']:.2f}° (max {r['attitude_max_error_deg']:.2f}°), "
+               f"heading RMS {r['heading_rms_deg']:.2f}°")
+        print(f"body tilt max {r['body_tilt_max_deg']:.2f}°, over a ramp "
+              + ("(none walked)" if ramp is None else f"{ramp:.2f}°")
+              + f"; the IMU's attitude against the truth: {att}")
     rows = []
-    for leg in r["ledger"]["legs"]:
+    sides = [(leg["leg"], leg) for leg in r["ledger"]["legs"]]
+    if r["ledger"].get("imu"):
+        sides.append(("imu", r["ledger"]["imu"]))
+    for name, side in sides:
         for d in ("mosi", "miso"):
-            c = leg[d]
-            rows.append([leg["leg"], d, c["clean_accepted"], c["clean_rejected"],
+            c = side[d]
+            rows.append([name, d, c["clean_accepted"], c["clean_rejected"],
                          c["corrupted_rejected"], c["corrupted_accepted"]])
     print(format_table(["leg", "dir", "clean-accepted", "clean-rejected", "corrupted-rejected",
                         "corrupted-accepted (escaped)"], rows))
