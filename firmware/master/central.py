@@ -40,6 +40,7 @@ PLAN_MEMORY_NS = 100_000_000         # the plan is kept this far back (the IMU's
 # 5-6.7° up the 10° ramp and 4.4° on the plateau after it; docs/imu.md)
 FOLLOW_GROUND_TICKS = 50
 
+
 @dataclass(frozen=True)
 class MasterSettings:
     gait_tick_ns: int = 20_000_000

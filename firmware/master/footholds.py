@@ -162,4 +162,3 @@ class Footholds:
             self.offset_mm += (want - self.offset_mm) / self.follow_ground_ticks
         step = max(-self.body_rate_mm, min(self.body_rate_mm, want - self.body_lift_mm))
         self.body_lift_mm += step
-
