@@ -29,6 +29,7 @@ import numpy as np
 from mrowa.config import Where, as_float, as_int, as_str, reject_unknown
 
 CS_COUNT = 7                      # CS0..CS5 the legs, CS6 the IMU (docs/protocol.md P1.1)
+IMU_CS = 6
 DIRECTIONS = ("mosi", "miso")
 
 _COMMON = {"kind", "direction", "cs", "name"}

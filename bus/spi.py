@@ -16,7 +16,7 @@ import hashlib
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
-from mrowa.bus.faults import CS_COUNT, FaultChain
+from mrowa.bus.faults import CS_COUNT, IMU_CS, FaultChain
 from mrowa.bus.ledger import FrameClass, Ledger
 from mrowa.firmware.protocol.codec import Codec, FrameError, WrongLeg
 
@@ -103,7 +103,7 @@ class SpiWire:
         """The master's acceptance rule P4.8 (integrity only). The IMU's words carry no
         check of their own: only the master's driver, which knows what it asked, can
         judge them (docs/imu.md)."""
-        if leg > 6:
+        if leg - 1 == IMU_CS:
             return True, ""
         try:
             self.codec.decode_response(leg, miso)

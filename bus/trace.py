@@ -13,12 +13,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from mrowa.bus.faults import CS_COUNT
+from mrowa.bus.faults import CS_COUNT, IMU_CS
 from mrowa.bus.spi import TransferResult
 from mrowa.firmware.protocol import adis16405 as imu
 from mrowa.firmware.protocol.codec import FrameError
-
-IMU_CS = 6
 
 FRAMES_NAME = "frames.jsonl"
 VCD_NAME = "bus.vcd"
