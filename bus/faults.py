@@ -136,6 +136,12 @@ def _parse_params(kind: str, t: dict, w: Where) -> dict[str, Any]:
 
 
 # ---- injectors ------------------------------------------------------------------------
+#
+# An injector draws its random choices from the frame's length and chip-select alone,
+# never from its bytes; what it does to the bytes is then a function of the draw. So a
+# chain can be drawn before the bytes exist (the windowed world clocks a leg's MISO after
+# the leg has run: docs/node-link.md) and applied to them later, with the same draws, in
+# the same order, as applying it at once.
 
 @dataclass
 class Delivery:
@@ -153,6 +159,10 @@ def _flip(data: bytes, mask_bits: np.ndarray) -> bytes:
 
 
 class Injector:
+    """draw(n, cs) -> (effect, n', cs'): the random choices for a frame of n bytes to
+    chip-select cs; `effect(bytes) -> bytes` (None: the bytes pass unchanged), and the
+    frame's length and receiver after it."""
+
     kind = ""
 
     def __init__(self, spec: FaultSpec, rng: np.random.Generator):
@@ -160,18 +170,22 @@ class Injector:
         self.p = spec.params
         self.rng = rng
 
-    def apply(self, d: Delivery) -> Delivery:
+    def draw(self, n: int, cs: int | None):
         raise NotImplementedError
+
+    def apply(self, d: Delivery) -> Delivery:
+        effect, _n, cs = self.draw(len(d.data), d.cs)
+        return Delivery(d.data if effect is None else effect(d.data), cs)
 
 
 class Ber(Injector):
     """Independent bit errors at probability `ber` per bit."""
 
-    def apply(self, d):
-        if not d.data or self.p["ber"] == 0.0:
-            return d
-        hits = self.rng.random(len(d.data) * 8) < self.p["ber"]
-        return Delivery(_flip(d.data, hits), d.cs) if hits.any() else d
+    def draw(self, n, cs):
+        if not n or self.p["ber"] == 0.0:
+            return None, n, cs
+        hits = self.rng.random(n * 8) < self.p["ber"]
+        return ((lambda data: _flip(data, hits)) if hits.any() else None), n, cs
 
 
 class GilbertElliott(Injector):
@@ -197,65 +211,86 @@ class GilbertElliott(Injector):
             self.left -= k
         return out
 
-    def apply(self, d):
-        if not d.data:
-            return d
-        bad = self.states(len(d.data) * 8)
+    def draw(self, n, cs):
+        if not n:
+            return None, n, cs
+        bad = self.states(n * 8)
         rate = np.where(bad, self.p["ber_bad"], self.p["ber_good"])
         hits = self.rng.random(len(bad)) < rate
-        return Delivery(_flip(d.data, hits), d.cs) if hits.any() else d
+        return ((lambda data: _flip(data, hits)) if hits.any() else None), n, cs
 
 
 class StuckAt(Injector):
-    def apply(self, d):
-        b = bytearray(d.data)
+    def _stick(self, data: bytes) -> bytes:
+        b = bytearray(data)
         for pos in self.p["bits"]:
             if pos < len(b) * 8:
                 mask = 0x80 >> (pos % 8)
                 b[pos // 8] = (b[pos // 8] | mask) if self.p["value"] else (b[pos // 8] & ~mask)
-        return Delivery(bytes(b), d.cs)
+        return bytes(b)
+
+    def draw(self, n, cs):
+        return self._stick, n, cs
 
 
 class BitSlip(Injector):
     """A spurious clock edge at a random bit: that bit is sampled twice, everything after
     it arrives one bit late and the frame's last bit falls off the end."""
 
-    def apply(self, d):
-        if not d.data or self.rng.random() >= self.p["p"]:
-            return d
-        bits = np.unpackbits(np.frombuffer(d.data, np.uint8))
-        at = int(self.rng.integers(0, len(bits)))
-        slipped = np.concatenate((bits[:at + 1], bits[at:-1]))
-        return Delivery(np.packbits(slipped).tobytes(), d.cs)
+    def draw(self, n, cs):
+        if not n or self.rng.random() >= self.p["p"]:
+            return None, n, cs
+        at = int(self.rng.integers(0, n * 8))
+
+        def slip(data: bytes) -> bytes:
+            bits = np.unpackbits(np.frombuffer(data, np.uint8))
+            return np.packbits(np.concatenate((bits[:at + 1], bits[at:-1]))).tobytes()
+        return slip, n, cs
 
 
 class Truncate(Injector):
     """CS released early: only the first k bytes are clocked."""
 
-    def apply(self, d):
-        if not d.data or self.rng.random() >= self.p["p"]:
-            return d
+    def draw(self, n, cs):
+        if not n or self.rng.random() >= self.p["p"]:
+            return None, n, cs
         k = self.p.get("keep_bytes")
-        k = int(self.rng.integers(0, len(d.data))) if k is None else min(k, len(d.data) - 1)
-        return Delivery(d.data[:k], d.cs)
+        k = int(self.rng.integers(0, n)) if k is None else min(k, n - 1)
+        return (lambda data: data[:k]), k, cs
 
 
 class Misroute(Injector):
-    def apply(self, d):
-        if d.cs is None or self.rng.random() >= self.p["p"]:
-            return d
+    def draw(self, n, cs):
+        if cs is None or self.rng.random() >= self.p["p"]:
+            return None, n, cs
         to = self.p.get("to_cs")
         if to is None:
             to = int(self.rng.integers(0, CS_COUNT - 1))
-            to += to >= d.cs                      # any chip-select but its own
-        return Delivery(d.data, to)
+            to += to >= cs                        # any chip-select but its own
+        return None, n, to
 
 
 class Drop(Injector):
-    def apply(self, d):
+    def draw(self, n, cs):
         if self.rng.random() >= self.p["p"]:
-            return d
-        return Delivery(d.data, None)
+            return None, n, cs
+        return None, n, None
+
+
+@dataclass
+class Drawn:
+    """A chain's draws for one frame: what it will do to the bytes, and the length and
+    receiver the frame will have (known before the bytes are)."""
+
+    effects: list
+    n: int
+    cs: int | None
+
+    def apply(self, data: bytes) -> Delivery:
+        data = bytes(data)
+        for effect in self.effects:
+            data = effect(data)
+        return Delivery(data, self.cs)
 
 
 _CLASSES = {"ber": Ber, "gilbert_elliott": GilbertElliott, "stuck_at": StuckAt,
@@ -276,11 +311,18 @@ class FaultChain:
                     rng = np.random.default_rng(seed_for(run_seed, user))
                     self.chains[(d, cs)].append(_CLASSES[spec.kind](spec, rng))
 
-    def apply(self, direction: str, cs: int, data: bytes) -> Delivery:
-        d = Delivery(bytes(data), cs)
+    def draw(self, direction: str, cs: int, n: int) -> Drawn:
+        """The chain's random choices for a frame of n bytes sent to chip-select cs."""
+        effects = []
+        to: int | None = cs
         for inj in self.chains[(direction, cs)]:
-            d = inj.apply(d)
-        return d
+            effect, n, to = inj.draw(n, to)
+            if effect is not None:
+                effects.append(effect)
+        return Drawn(effects, n, to)
+
+    def apply(self, direction: str, cs: int, data: bytes) -> Delivery:
+        return self.draw(direction, cs, len(data)).apply(data)
 
     def empty(self) -> bool:
         return not any(self.chains.values())

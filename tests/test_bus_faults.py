@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mrowa.bus.faults import FaultChain, parse_faults, seed_for
 from mrowa.config import Where
@@ -183,3 +185,32 @@ def test_the_spec_example_parses():
     text = "\n".join(line.strip() for line in block.splitlines())
     specs = parse_faults(tomllib.loads(text)["bus"]["faults"], W)
     assert [s.kind for s in specs] == ["gilbert_elliott", "misroute"]
+
+
+EVERY_KIND = [
+    {"kind": "ber", "ber": 0.05, "name": "b"},
+    {"kind": "gilbert_elliott", "p_good_to_bad": 0.01, "p_bad_to_good": 0.2, "name": "g"},
+    {"kind": "stuck_at", "bits": [3, 77], "value": 1, "name": "s"},
+    {"kind": "bit_slip", "p": 0.3, "name": "sl"},
+    {"kind": "truncate", "p": 0.3, "name": "t"},
+    {"kind": "misroute", "p": 0.3, "direction": "mosi", "name": "m"},
+    {"kind": "drop", "p": 0.2, "name": "d"},
+]
+
+
+@given(st.lists(st.tuples(st.sampled_from(["mosi", "miso"]), st.integers(0, 6),
+                          st.binary(min_size=0, max_size=24)), min_size=1, max_size=40),
+       st.integers(0, 2**32))
+@settings(max_examples=60, deadline=None)
+def test_drawing_first_and_applying_later_is_applying_at_once(frames, seed):
+    """A chain's draws depend on a frame's length and chip-select only, so the windowed
+    world may draw a MISO frame's faults before the leg has loaded its bytes: drawn for
+    every frame first, applied afterwards, the deliveries are those of applying each at
+    once."""
+    now, later = chain(EVERY_KIND, seed), chain(EVERY_KIND, seed)
+    at_once = [now.apply(d, cs, data) for d, cs, data in frames]
+    drawn = [later.draw(d, cs, len(data)) for d, cs, data in frames]
+    for plan, got, (_d, _cs, data) in zip(drawn, at_once, frames):
+        d = plan.apply(data)
+        assert (d.data, d.cs) == (got.data, got.cs)
+        assert plan.n == len(got.data)
