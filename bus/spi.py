@@ -28,7 +28,10 @@ class Slave(Protocol):
     """What the wire needs from a slave (LegEndpoint fits). A slave whose MISO depends
     on the MOSI clocking in (the IMU's word-by-word pipeline) also has
     `respond(mosi, t_ns) -> bytes`, asked instead of miso_frame() with the MOSI as it
-    arrives; it must not change the slave (receive() does)."""
+    arrives; it must not change the slave (receive() does). A slave in another process
+    says `remote = True`: it is handed its frames when a transfer starts and answers
+    with a deferred verdict (an object with `bind`); its miso_frame() is the data
+    register it had loaded before the frames of the transfer's queue."""
 
     def miso_frame(self) -> bytes: ...
     def receive(self, frame: bytes, t_ns: int): ...   # -> object with .accepted, .result
@@ -66,6 +69,12 @@ class TransferResult:
     pending: int = 0           # verdicts still to come from receivers in other processes
     bit_rate: int = DEFAULT_BIT_RATE   # the clock this transfer ran at
     mode: int = 0              # SPI mode (0: clock idles low; 3: idles high)
+    # between start() and complete(): the requests through their faults, the MISO
+    # faults drawn per driver, the bytes clocked, who answered
+    _requests: list = field(default_factory=list, repr=False)
+    _miso_faults: dict = field(default_factory=dict, repr=False)
+    _clocked: int = 0
+    _answerer: int | None = None
 
     @property
     def clocked_bytes(self) -> int:
@@ -129,6 +138,36 @@ class SpiWire:
         """One transfer addressed to chip-select `cs` at t_ns (integer ns). `cs_mask`
         (default 1 << cs) is what the master actually drives low: 0 or two bits model
         chip-select faults."""
+        return self.complete(self.start(cs, mosi, t_ns, cs_mask=cs_mask))
+
+    # A transfer in steps: start() is the wire up to its last clock (who is selected,
+    # MOSI through its faults, the MISO faults drawn, the length clocked and the end) and
+    # hands the request to the slaves in other processes, which take it ahead; complete()
+    # drives MISO, hands the request to the slaves here, then the ledger, the digest and
+    # the traces, each its own step. The windowed world starts a window's transfers
+    # before the legs run and completes them once their data registers are known
+    # (docs/node-link.md); transfer() does both at once.
+
+    def start(self, cs: int, mosi: bytes, t_ns: int, *, cs_mask: int | None = None) -> TransferResult:
+        res = self._clock(cs, mosi, t_ns, cs_mask)
+        self._deliver(res, remote=True)
+        res.pending += 1                       # the transfer itself, until complete()
+        self._unwritten.append(res)            # the traces keep the order of the starts
+        return res
+
+    def complete(self, res: TransferResult) -> TransferResult:
+        """Started transfers are completed in the order they were started."""
+        self._drive(res)
+        self._deliver(res, remote=False)
+        self._book_miso(res)
+        self._digest.update(res.t_ns.to_bytes(8, "big") + bytes((res.cs_mask, res.cs_seen, len(res.mosi)))
+                            + res.mosi + res.miso)
+        res.pending -= 1
+        self._write_resolved()
+        return res
+
+    def _clock(self, cs: int, mosi: bytes, t_ns: int, cs_mask: int | None) -> TransferResult:
+        """The wire's behaviour: chip-selects, faults, length and timing."""
         if not 0 <= cs < CS_COUNT:
             raise ValueError(f"chip-select must be 0..{CS_COUNT - 1}, got {cs}")
         if not 0 < len(mosi) <= 4096:
@@ -142,75 +181,98 @@ class SpiWire:
         # the master may clock any byte count (a conformance test of P4.2 does); a leg's
         # shift register runs dry after its frame and reads idle
         n = len(mosi)
-        leg = cs + 1
         # MOSI deliveries through each selected chip-select's fault chain
         requests = [(c, self.faults.apply("mosi", c, mosi)) for c in selected]
         seen = sorted({d.cs for _, d in requests if d.cs is not None})
-        # the legs that see their CS load their response before the first clock (P1.3);
-        # a slave with `respond` shifts out as the MOSI it sees shifts in
+        # the slaves that see their CS drive MISO from the first clock (P1.3); what they
+        # drive goes through their MISO faults, whose choices depend on the length alone
+        drivers = [c for c in seen if c in self.slaves]
+        miso_faults = {c: self.faults.draw("miso", c, n) for c in drivers}
+        # truncation: the CS rises early for everyone, both lines
+        clocked = min([n] + [len(d.data) for _, d in requests] + [f.n for f in miso_faults.values()])
+        rate = self.rate_of(cs)
+        end = t_ns + bit_time_ns(clocked * 8, rate)
+        self.busy_until = end
+        res = TransferResult(t_ns=t_ns, end_ns=end, cs=cs, cs_mask=mask,
+                             cs_seen=sum(1 << c for c in seen), sent_mosi=bytes(mosi),
+                             sent_miso=b"", mosi=b"", miso=b"", bit_rate=rate,
+                             mode=self.cs_modes.get(cs, (0, 0))[0])
+        res._requests = requests
+        res._miso_faults = miso_faults
+        res._clocked = clocked
+        if not requests:                       # no chip-select low: the request is lost
+            t = self.ledger.offer(cs + 1, "mosi")
+            fc = self.ledger.record(t, clean=False, accepted=False, reason="lost")
+            res.deliveries.append(Delivered(None, b"", fc, "lost"))
+        for c, d in requests:
+            data = d.data[:clocked]
+            if d.cs is not None and (not res.mosi or d.cs == cs):
+                res.mosi = data                # the bytes on that leg's pins
+            res.deliveries.append(Delivered(d.cs, data, None, "pending"))
+        return res
+
+    def _drive(self, res: TransferResult) -> None:
+        """MISO as the master clocks it in: each driver's bytes through its faults, the
+        line the AND of the drivers, pulled up where none drives."""
+        n = len(res.sent_mosi)
         arriving = {}
-        for _, d in requests:
+        for _, d in res._requests:
             if d.cs is not None:
                 arriving.setdefault(d.cs, d.data)
         driven = {}
-        for c in seen:
+        for c in res._miso_faults:
             slave = self.slaves.get(c)
-            if slave is None:
+            if slave is None:                  # gone since the start (a leg died)
                 continue
-            if hasattr(slave, "respond"):
-                driven[c] = slave.respond(arriving[c], t_ns)[:n].ljust(n, bytes((IDLE,)))
+            if hasattr(slave, "respond"):      # it shifts out as the MOSI it sees shifts in
+                driven[c] = slave.respond(arriving[c], res.t_ns)[:n].ljust(n, bytes((IDLE,)))
             else:
                 driven[c] = slave.miso_frame()[:n].ljust(n, bytes((IDLE,)))
-        miso_deliv = {c: self.faults.apply("miso", c, f) for c, f in driven.items()}
-        # truncation: the CS rises early for everyone, both lines
-        clocked = min([n] + [len(d.data) for _, d in requests] +
-                      [len(d.data) for d in miso_deliv.values()])
+        clocked = res._clocked
         line = bytearray([IDLE]) * clocked
-        for c, d in miso_deliv.items():
+        for c, f in driven.items():
+            d = res._miso_faults[c].apply(f)
             if d.cs is None:
                 continue                       # dropped: the master never hears it
             for i in range(clocked):
                 line[i] &= d.data[i] if i < len(d.data) else IDLE
-        miso = bytes(line)
-        answerer = cs if cs in driven else (min(driven) if driven else None)
-        sent_miso = driven.get(answerer, b"")
-        rate = self.rate_of(cs)
-        end = t_ns + bit_time_ns(clocked * 8, rate)
-        res = TransferResult(t_ns=t_ns, end_ns=end, cs=cs, cs_mask=mask,
-                             cs_seen=sum(1 << c for c in seen), sent_mosi=bytes(mosi),
-                             sent_miso=sent_miso, mosi=b"", miso=miso, bit_rate=rate,
-                             mode=self.cs_modes.get(cs, (0, 0))[0])
-        # hand each request to the leg that received it; the ledger books each delivery
-        if not requests:
-            t = self.ledger.offer(leg, "mosi")
-            fc = self.ledger.record(t, clean=False, accepted=False, reason="lost")
-            res.deliveries.append(Delivered(None, b"", fc, "lost"))
-        for c, d in requests:
-            t = self.ledger.offer(leg, "mosi")
-            data = d.data[:clocked]
-            if d.cs is not None and (not res.mosi or d.cs == cs):
-                res.mosi = data                # the bytes on that leg's pins
+        res.miso = bytes(line)
+        answerer = res.cs if res.cs in driven else (min(driven) if driven else None)
+        res._answerer = answerer
+        res.sent_miso = driven.get(answerer, b"")
+
+    def _deliver(self, res: TransferResult, remote: bool) -> None:
+        """Hand each request to the slave that received it (those in other processes, or
+        those here); the ledger books each delivery, at once or when its verdict comes."""
+        leg = res.cs + 1
+        for (c, d), dl in zip(res._requests, res.deliveries):
             slave = self.slaves.get(d.cs) if d.cs is not None else None
-            if slave is None:
-                fc = self.ledger.record(t, clean=False, accepted=False, reason="lost")
-                res.deliveries.append(Delivered(d.cs, b"", fc, "lost"))
+            if slave is not None and bool(getattr(slave, "remote", False)) != remote:
                 continue
-            v = slave.receive(data, end)
-            clean = d.cs == cs and data == mosi
+            if slave is None and remote:
+                continue                       # booked as lost with the slaves here
+            t = self.ledger.offer(leg, "mosi")
+            if slave is None:
+                dl.data, dl.frame_class, dl.result = b"", self.ledger.record(
+                    t, clean=False, accepted=False, reason="lost"), "lost"
+                continue
+            v = slave.receive(dl.data, res.end_ns)
+            clean = d.cs == res.cs and dl.data == res.sent_mosi
             if hasattr(v, "bind"):
-                # the receiver is another process: its verdict comes a quantum later
-                dl = Delivered(d.cs, data, None, "pending")
+                # the receiver is another process: its verdict comes with its next answer
                 v.bind(self._booker(t, clean, dl, res))
-                res.deliveries.append(dl)
                 res.pending += 1
             else:
-                reason = getattr(v.result, "name", str(v.result))
-                fc = self.ledger.record(t, clean=clean, accepted=bool(v.accepted), reason=reason)
-                res.deliveries.append(Delivered(d.cs, data, fc, reason))
-        # the response as the master clocked it in
+                dl.result = getattr(v.result, "name", str(v.result))
+                dl.frame_class = self.ledger.record(t, clean=clean, accepted=bool(v.accepted),
+                                                    reason=dl.result)
+
+    def _book_miso(self, res: TransferResult) -> None:
+        """The response as the master clocked it in, judged and booked."""
+        leg = res.cs + 1
         t = self.ledger.offer(leg, "miso")
-        verdict = self.judge(leg, miso)
-        clean = answerer == cs and miso == sent_miso
+        verdict = self.judge(leg, res.miso)
+        clean = res._answerer == res.cs and res.miso == res.sent_miso
         if hasattr(verdict, "bind"):
             verdict.bind(self._booker(t, clean, None, res))
             res.pending += 1
@@ -218,12 +280,6 @@ class SpiWire:
             accepted, why = verdict
             res.miso_class = self.ledger.record(t, clean=clean, accepted=accepted, reason=why)
             res.miso_accepted = accepted
-        self.busy_until = end
-        self._digest.update(t_ns.to_bytes(8, "big") + bytes((mask, res.cs_seen, len(res.mosi)))
-                            + res.mosi + miso)
-        self._unwritten.append(res)
-        self._write_resolved()
-        return res
 
     def _booker(self, ticket, clean: bool, delivered: "Delivered | None", res: "TransferResult"):
         """The ledger entry of a deferred verdict, booked when it arrives; a transfer
