@@ -12,12 +12,16 @@ import math
 import struct
 from dataclasses import dataclass, field
 
+import numpy as np
+
 LINK_VERSION = 1
 
 HELLO = 0x01
 WELCOME = 0x02
 ADVANCE_LEG = 0x10
 DONE_LEG = 0x11
+ADVANCE_LEG_WINDOW = 0x12
+DONE_LEG_WINDOW = 0x13
 ADVANCE_MASTER = 0x20
 DONE_MASTER = 0x21
 SHUTDOWN = 0x30
@@ -31,6 +35,11 @@ _WELCOME = struct.Struct("<qq")          # quantum_ns, t0_ns
 _ADV_LEG = struct.Struct("<q3d3dBB")     # t_end_ns, q, qd, contact, n_frames
 _FRAME_IN = struct.Struct("<qH")         # t_ns, length   (then the bytes)
 _DONE_LEG = struct.Struct("<3d3dHB")     # torque, q_ref, flags, n_verdicts
+_ADV_WIN = struct.Struct("<q3d3dB3d3d3dH")   # t_end_ns, q, qd, contact, load inertia,
+                                             # load torque, its rate, n_frames
+_FRAME_WIN = struct.Struct("<qqH")       # take_ns, t_ns, length   (then the bytes)
+_DONE_WIN = struct.Struct("<3dHHB")      # q_ref, n_torques, n_verdicts, n_registers
+_REGISTER = struct.Struct("<qH")         # t_ns the register was loaded, length
 _ADV_MASTER = struct.Struct("<qB")       # t_end_ns, n_frames
 _FRAME_MISO = struct.Struct("<qBH")      # t_ns, cs, length
 _XFER = struct.Struct("<BBH")            # cs addressed, cs_mask driven low, length
@@ -248,6 +257,89 @@ def unpack_done_leg(data: bytes) -> DoneLeg:
     if len(miso) != length or off + length != len(data):
         raise LinkError("DONE_LEG: MISO buffer length does not match the message")
     return DoneLeg(v[0:3], v[3:6], v[6], verdicts, miso)
+
+
+# -- leg, windowed coupling (docs/node-link.md "Windowed coupling") -----------------------
+
+@dataclass
+class AdvanceLegWindow:
+    """Run the window up to t_end_ns: the leg's own joints start from the world's state
+    and move against the load the world puts on them; frames are taken at their ticks."""
+
+    t_end_ns: int
+    q_rad: tuple[float, float, float]
+    qd_rad_s: tuple[float, float, float]
+    foot_contact: bool
+    load_inertia_kg_m2: tuple[float, float, float]   # what the rest of the robot adds (inf: clamped)
+    load_nm: tuple[float, float, float]              # the load torque at the window's start ...
+    load_rate_nm_s: tuple[float, float, float]       # ... and how it changes over the window
+    frames: list[tuple[int, int, bytes]] = field(default_factory=list)   # (take_ns, t_ns, MOSI)
+
+
+def pack_advance_leg_window(a: AdvanceLegWindow) -> bytes:
+    parts = [_header(ADVANCE_LEG_WINDOW),
+             _ADV_WIN.pack(a.t_end_ns, *a.q_rad, *a.qd_rad_s, 1 if a.foot_contact else 0,
+                           *a.load_inertia_kg_m2, *a.load_nm, *a.load_rate_nm_s, len(a.frames))]
+    for take_ns, t_ns, frame in a.frames:
+        parts.append(_FRAME_WIN.pack(take_ns, t_ns, len(frame)))
+        parts.append(frame)
+    return b"".join(parts)
+
+
+def unpack_advance_leg_window(data: bytes) -> AdvanceLegWindow:
+    off = _expect(data, ADVANCE_LEG_WINDOW)
+    try:
+        v = _ADV_WIN.unpack_from(data, off)
+    except struct.error as e:
+        raise LinkError(f"ADVANCE_LEG_WINDOW: {e}") from None
+    off += _ADV_WIN.size
+    frames, off = _frames(data, off, v[17], _FRAME_WIN, "ADVANCE_LEG_WINDOW")
+    if off != len(data):
+        raise LinkError(f"ADVANCE_LEG_WINDOW: {len(data) - off} trailing bytes")
+    if v[7] > 1:
+        raise LinkError(f"ADVANCE_LEG_WINDOW: foot switch {v[7]}, expected 0 or 1")
+    return AdvanceLegWindow(v[0], v[1:4], v[4:7], bool(v[7]), v[8:11], v[11:14], v[14:17], frames)
+
+
+@dataclass
+class DoneLegWindow:
+    torque_nm: list            # one (3,) row per quantum of the window, in order
+    q_ref_rad: tuple[float, float, float]      # telemetry: the servo loop's reference at the end
+    verdicts: list[bool]       # per MOSI frame of the ADVANCE: accepted?
+    registers: list[tuple[int, bytes]] = field(default_factory=list)   # (t_ns loaded, bytes)
+
+
+def pack_done_leg_window(d: DoneLegWindow) -> bytes:
+    n = len(d.torque_nm)
+    parts = [_header(DONE_LEG_WINDOW),
+             _DONE_WIN.pack(*d.q_ref_rad, n, len(d.verdicts), len(d.registers)),
+             struct.pack(f"<{3 * n}d", *(float(x) for row in d.torque_nm for x in row)),
+             bytes(1 if v else 0 for v in d.verdicts)]
+    for t_ns, frame in d.registers:
+        parts.append(_REGISTER.pack(t_ns, len(frame)))
+        parts.append(frame)
+    return b"".join(parts)
+
+
+def unpack_done_leg_window(data: bytes) -> DoneLegWindow:
+    """The torques come back as a numpy (n, 3) array."""
+    off = _expect(data, DONE_LEG_WINDOW)
+    try:
+        v = _DONE_WIN.unpack_from(data, off)
+    except struct.error as e:
+        raise LinkError(f"DONE_LEG_WINDOW: {e}") from None
+    off += _DONE_WIN.size
+    n, n_verd, n_reg = v[3], v[4], v[5]
+    if off + 24 * n + n_verd > len(data):
+        raise LinkError("DONE_LEG_WINDOW: torques or verdicts run past the message end")
+    torque = np.frombuffer(data, dtype="<f8", count=3 * n, offset=off).reshape(n, 3)
+    off += 24 * n
+    verdicts = [b != 0 for b in data[off:off + n_verd]]
+    off += n_verd
+    registers, off = _frames(data, off, n_reg, _REGISTER, "DONE_LEG_WINDOW")
+    if off != len(data):
+        raise LinkError(f"DONE_LEG_WINDOW: {len(data) - off} trailing bytes")
+    return DoneLegWindow(torque, v[0:3], verdicts, registers)
 
 
 # -- master ------------------------------------------------------------------------------

@@ -69,10 +69,10 @@ class TransferResult:
     pending: int = 0           # verdicts still to come from receivers in other processes
     bit_rate: int = DEFAULT_BIT_RATE   # the clock this transfer ran at
     mode: int = 0              # SPI mode (0: clock idles low; 3: idles high)
-    # between start() and complete(): the requests through their faults, the MISO
-    # faults drawn per driver, the bytes clocked, who answered
+    # between start() and complete(): the requests through their faults, the slaves
+    # driving MISO with their faults drawn, the bytes clocked, who answered
     _requests: list = field(default_factory=list, repr=False)
-    _miso_faults: dict = field(default_factory=dict, repr=False)
+    _drivers: dict = field(default_factory=dict, repr=False)
     _clocked: int = 0
     _answerer: int | None = None
 
@@ -186,10 +186,9 @@ class SpiWire:
         seen = sorted({d.cs for _, d in requests if d.cs is not None})
         # the slaves that see their CS drive MISO from the first clock (P1.3); what they
         # drive goes through their MISO faults, whose choices depend on the length alone
-        drivers = [c for c in seen if c in self.slaves]
-        miso_faults = {c: self.faults.draw("miso", c, n) for c in drivers}
+        drivers = {c: (self.slaves[c], self.faults.draw("miso", c, n)) for c in seen if c in self.slaves}
         # truncation: the CS rises early for everyone, both lines
-        clocked = min([n] + [len(d.data) for _, d in requests] + [f.n for f in miso_faults.values()])
+        clocked = min([n] + [len(d.data) for _, d in requests] + [f.n for _, f in drivers.values()])
         rate = self.rate_of(cs)
         end = t_ns + bit_time_ns(clocked * 8, rate)
         self.busy_until = end
@@ -198,7 +197,7 @@ class SpiWire:
                              sent_miso=b"", mosi=b"", miso=b"", bit_rate=rate,
                              mode=self.cs_modes.get(cs, (0, 0))[0])
         res._requests = requests
-        res._miso_faults = miso_faults
+        res._drivers = drivers
         res._clocked = clocked
         if not requests:                       # no chip-select low: the request is lost
             t = self.ledger.offer(cs + 1, "mosi")
@@ -220,10 +219,7 @@ class SpiWire:
             if d.cs is not None:
                 arriving.setdefault(d.cs, d.data)
         driven = {}
-        for c in res._miso_faults:
-            slave = self.slaves.get(c)
-            if slave is None:                  # gone since the start (a leg died)
-                continue
+        for c, (slave, _faults) in res._drivers.items():
             if hasattr(slave, "respond"):      # it shifts out as the MOSI it sees shifts in
                 driven[c] = slave.respond(arriving[c], res.t_ns)[:n].ljust(n, bytes((IDLE,)))
             else:
@@ -231,7 +227,7 @@ class SpiWire:
         clocked = res._clocked
         line = bytearray([IDLE]) * clocked
         for c, f in driven.items():
-            d = res._miso_faults[c].apply(f)
+            d = res._drivers[c][1].apply(f)
             if d.cs is None:
                 continue                       # dropped: the master never hears it
             for i in range(clocked):

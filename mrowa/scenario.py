@@ -4,7 +4,7 @@ A scenario has these top-level tables, each optional:
   [scenario]   name, seed, duration_s
   [geometry]   overrides of mrowa/data/geometry.toml (body, leg, legs.N)
   [gait]       default step parameters and stage durations
-  [cluster]    quantum_us
+  [cluster]    quantum_us, coupling, window_ms, load
   [master]     gait_tick_hz, k_ticks, max_step_mm, max_turn_deg, kp, kd, turn_kp,
                turn_kd, watchdog_ms, imu (the IMU on CS6), levelling
   [[commands]] at_s and one of walk_mm (+ direction_deg), turn_deg, pose, stop; a walk
@@ -40,9 +40,20 @@ class GaitConfig:
     timing: gait.GaitTiming = field(default_factory=gait.GaitTiming)
 
 
+COUPLINGS = ("windowed", "tight")
+LOAD_RULES = ("hold", "mean", "extrapolate")
+DEFAULT_WINDOW_NS = 10_000_000
+
+
 @dataclass(frozen=True)
 class ClusterConfig:
     quantum_ns: int = 1_000_000
+    # how the world and the legs trade (docs/node-link.md): "windowed", one exchange per
+    # window, each leg integrating its own joints against the load the world reports
+    # (held by `load`); "tight", the 1 ms torque exchange every quantum
+    coupling: str = "windowed"
+    window_ns: int = DEFAULT_WINDOW_NS
+    load: str = "hold"
 
 
 @dataclass(frozen=True)
@@ -96,10 +107,27 @@ DEFAULT_COMMANDS = ({"at_s": 0.5, "walk_mm": 450.0},
                     {"at_s": 0.5, "walk_mm": 1950.0, "gait": "wave"})
 
 
-def _cluster(t: dict[str, Any], where: Where) -> ClusterConfig:
-    reject_unknown(t, {"quantum_us"}, where)
+def _cluster(t: dict[str, Any], where: Where, gait_tick_ns: int) -> ClusterConfig:
+    reject_unknown(t, {"quantum_us", "coupling", "window_ms", "load"}, where)
     q_us = as_int(t.get("quantum_us", 1000), where / "quantum_us", lo=100, hi=100_000)
-    return ClusterConfig(q_us * 1000)
+    quantum = q_us * 1000
+    coupling = as_str(t.get("coupling", "windowed"), where / "coupling", set(COUPLINGS))
+    load = as_str(t.get("load", "hold"), where / "load", set(LOAD_RULES))
+    if "window_ms" in t:
+        window = as_int(t["window_ms"], where / "window_ms", lo=1, hi=1000) * 1_000_000
+        if window % quantum:
+            raise (where / "window_ms").error(
+                f"{window // 1_000_000} ms is not a whole number of {q_us} µs quanta")
+        # the master reads at its gait tick what the legs answered at the one before; a
+        # window of at most half a tick lets the world run the master a window ahead of
+        # the legs and still have those answers (docs/node-link.md)
+        if 2 * window > gait_tick_ns:
+            raise (where / "window_ms").error(
+                f"{window // 1_000_000} ms is more than half the gait tick "
+                f"({gait_tick_ns / 1e6:g} ms)")
+    else:                                # the default, in whole quanta, within that bound
+        window = max(quantum, min(DEFAULT_WINDOW_NS, gait_tick_ns // 2) // quantum * quantum)
+    return ClusterConfig(quantum, coupling, window, load)
 
 
 def _master(t: dict[str, Any], where: Where, g: GaitConfig) -> MasterConfig:
@@ -225,8 +253,9 @@ def from_table(raw: dict[str, Any], source: str) -> Scenario:
     geo_over = table(raw.get("geometry", {}), where / "geometry")
     geom = geometry_mod.load(geo_over, where / "geometry")
     g = _gait(table(raw.get("gait", {}), where / "gait"), where / "gait")
-    cluster = _cluster(table(raw.get("cluster", {}), where / "cluster"), where / "cluster")
     master = _master(table(raw.get("master", {}), where / "master"), where / "master", g)
+    cluster = _cluster(table(raw.get("cluster", {}), where / "cluster"), where / "cluster",
+                       master.gait_tick_ns)
     cmds = _commands(raw.get("commands", list(DEFAULT_COMMANDS)), where / "commands")
     bus = _bus(table(raw.get("bus", {}), where / "bus"), where / "bus")
     from mrowa.plant import model as model_mod, terrain as terrain_mod

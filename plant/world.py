@@ -246,6 +246,12 @@ class World:
         bad = sorted(int(b) for b in self._BAD)
         assert bad == list(range(bad[0], bad[0] + len(bad)))
         self._bad_counts = d.warning.number[bad[0]:bad[-1] + 1]
+        # the leg joints' diagonal of the (sparse) mass matrix, their gear armature, and
+        # their gear-friction rows in the constraint arrays (joint_load)
+        dofs = np.arange(_FREE_QVEL, _FREE_QVEL + LEGS * JOINTS)
+        self._leg_dofs = dofs
+        self._m_diag = (m.M_rowadr + m.M_rownnz - 1)[dofs]
+        self._armature = m.dof_armature[dofs].copy()
         self._q = np.zeros((LEGS, JOINTS))
         self._qd = np.zeros((LEGS, JOINTS))
         self._contact = np.zeros(LEGS, dtype=bool)
@@ -331,6 +337,24 @@ class World:
         self.t_ns += self.quantum_ns
         self._read_out()
         return self._q, self._qd, self._contact
+
+    def joint_load(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the rest of the robot puts on each leg joint, as the last timestep had it
+        (the windowed coupling's load, docs/node-link.md): (inertia (6, 3) kg·m², torque
+        (6, 3) N·m). The inertia is the joint's diagonal of the mass matrix less its gear
+        armature; the torque is everything on the joint but its motor and its gear (the
+        armature's inertia, friction, damping): M_jj·q̈_j − τ_motor − τ_damping −
+        τ_friction, with q̈ and the forces from the timestep's start. A leg integrating
+        its gear against these reproduces the joint's motion (tests/test_leg_joints.py)."""
+        d = self.data
+        dofs = self._leg_dofs
+        if d.nf != LEGS * JOINTS or d.ne:
+            raise RuntimeError(f"expected {LEGS * JOINTS} joint-friction rows first, got "
+                               f"ne {d.ne}, nf {d.nf}")
+        m_jj = d.M[self._m_diag]
+        torque = (m_jj * d.qacc[dofs] - d.qfrc_actuator[dofs] - d.qfrc_damper[dofs]
+                  - d.efc_force[:LEGS * JOINTS])
+        return (m_jj - self._armature).reshape(LEGS, JOINTS), torque.reshape(LEGS, JOINTS)
 
     def step(self, drives: list[LegDrive]) -> list[LegState]:
         """One quantum with one LegDrive per leg (legs 1..6 in order)."""

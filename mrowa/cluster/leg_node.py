@@ -16,11 +16,14 @@ from mrowa.cluster.options import RunOptions
 from mrowa.firmware.leg.encoder import COUNTS_PER_RAD
 from mrowa.firmware.leg.spi_slave import SpiSlave
 from mrowa.plant.board import LegNode
+from mrowa.plant.joints import LegJoints
 from mrowa.plant.mechanics import LegState
 
 
 class LegProcess:
-    """Node-link adapter: ADVANCE_LEG in, DONE_LEG out."""
+    """Node-link adapter: ADVANCE_LEG in, DONE_LEG out (tight coupling), or
+    ADVANCE_LEG_WINDOW in, DONE_LEG_WINDOW out (windowed: the leg integrates its own
+    joints, plant/joints.py)."""
 
     def __init__(self, leg: int, opts: RunOptions):
         setup = runsetup.build(opts)
@@ -33,11 +36,16 @@ class LegProcess:
         self._flags = 0
         self._state = LegState(np.zeros(3), np.zeros(3), False)
         self._t_ns = 0
+        self._quantum_ns = setup.scenario.cluster.quantum_ns
+        self.joints = LegJoints.from_model(setup.scenario.model)
 
     def on_welcome(self, quantum_ns: int, t0_ns: int) -> None:
         self._t_ns = t0_ns
+        self._quantum_ns = quantum_ns
 
     def on_advance(self, msg: bytes) -> bytes:
+        if nodelink.message_type(msg) == nodelink.ADVANCE_LEG_WINDOW:
+            return self.on_window(msg)
         t_end, q, qd, contact, frames = nodelink.unpack_advance_leg_fast(msg)
         verdicts = [self.slave.receive(frame, t_ns) for t_ns, frame in frames] if frames else ()
         self.slave.poll(self._t_ns)
@@ -61,6 +69,50 @@ class LegProcess:
         return nodelink.pack_done_leg_fast(
             drive.torque_nm, seek[0] / COUNTS_PER_RAD, seek[1] / COUNTS_PER_RAD,
             seek[2] / COUNTS_PER_RAD, self._flags, verdicts, out)
+
+    def on_window(self, msg: bytes) -> bytes:
+        """One window, quantum by quantum as on_advance runs one: the frames taken at
+        their tick, the watchdog polled, the firmware and board run against the leg's
+        own joints, which then move with the quantum's torques against the load."""
+        a = nodelink.unpack_advance_leg_window(msg)
+        t, quantum = self._t_ns, self._quantum_ns
+        if (a.t_end_ns - t) % quantum or a.t_end_ns <= t:
+            raise nodelink.LinkError(f"ADVANCE_LEG_WINDOW: window [{t}, {a.t_end_ns}) ns is not "
+                                     f"a whole number of {quantum} ns quanta")
+        frames = a.frames
+        for k, (take, _t, _f) in enumerate(frames):
+            if not (t <= take < a.t_end_ns and (take - t) % quantum == 0) or \
+                    (k and take < frames[k - 1][0]):
+                raise nodelink.LinkError(f"ADVANCE_LEG_WINDOW: frame {k} taken at {take} ns, "
+                                         f"not a tick of the window in order")
+        joints = self.joints
+        try:
+            joints.start(t, a.q_rad, a.qd_rad_s, a.load_inertia_kg_m2, a.load_nm, a.load_rate_nm_s)
+        except ValueError as e:
+            raise nodelink.LinkError(f"ADVANCE_LEG_WINDOW: {e}") from None
+        slave, node, st = self.slave, self.node, self._state
+        st.foot_contact = a.foot_contact
+        st.q_rad, st.qd_rad_s = joints.q, joints.qd
+        verdicts, torques, registers = [], [], []
+        i = 0
+        while t < a.t_end_ns:
+            while i < len(frames) and frames[i][0] == t:
+                verdicts.append(slave.receive(frames[i][2], frames[i][1]))
+                i += 1
+            slave.poll(t)
+            miso = slave.data_register
+            if miso is not self._sent_miso:
+                registers.append((t, miso))
+                self._sent_miso = miso
+            torque = node.advance(t + quantum, st).torque_nm
+            torques.append(torque)
+            joints.step(torque, t, quantum)
+            t += quantum
+        self._t_ns = t
+        seek = node.firmware.seek
+        return nodelink.pack_done_leg_window(nodelink.DoneLegWindow(
+            torques, (seek[0] / COUNTS_PER_RAD, seek[1] / COUNTS_PER_RAD, seek[2] / COUNTS_PER_RAD),
+            verdicts, registers))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,6 +22,7 @@ class RunOptions:
     vcd: bool = False
     realtime: bool = False
     host_port: int | None = None         # the world's Bluetooth bridge on 127.0.0.1 (--dashboard)
+    coupling: str | None = None          # "windowed" / "tight"; None: the scenario's [cluster]
 
     def scenario(self) -> scenario_mod.Scenario:
         if self.scenario_path is None:
@@ -31,6 +32,11 @@ class RunOptions:
     def validate(self) -> None:
         """Fail before any process starts: the scenario loads, the CRC exists."""
         self.scenario()
+        if self.coupling is not None:
+            from mrowa.scenario import COUPLINGS
+            if self.coupling not in COUPLINGS:
+                raise InputError(f"argument --coupling: must be one of {', '.join(COUPLINGS)}, "
+                                 f"got {self.coupling!r}")
         if self.crc is not None:
             from mrowa.firmware.protocol.crc import lookup
             try:
@@ -56,7 +62,8 @@ class RunOptions:
         types = {"scenario_path": (str, type(None)), "seed": (int, type(None)),
                  "duration_s": (int, float, type(None)), "ber": (int, float, type(None)),
                  "crc": (str, type(None)), "out_dir": (str, type(None)),
-                 "vcd": (bool,), "realtime": (bool,), "host_port": (int, type(None))}
+                 "vcd": (bool,), "realtime": (bool,), "host_port": (int, type(None)),
+                 "coupling": (str, type(None))}
         for k, v in raw.items():
             if not isinstance(v, types[k]) or (isinstance(v, bool) and bool not in types[k]):
                 raise InputError(f"{path}: key '{k}': wrong type {type(v).__name__}")

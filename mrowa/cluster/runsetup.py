@@ -38,7 +38,14 @@ class RunSetup:
     frame_len: int
     bit_rate: int
     faults: faults_mod.FaultChain
+    coupling: str = "windowed"     # docs/node-link.md: "windowed" or "tight"
     intended_mm: dict[int, list] = field(default_factory=dict)   # leg -> [(due ns, target)]
+
+    @property
+    def window_ns(self) -> int:
+        """The exchange window: the quantum in tight coupling."""
+        c = self.scenario.cluster
+        return c.quantum_ns if self.coupling == "tight" else c.window_ns
 
     # -- world process only ---------------------------------------------------------
     def world(self):
@@ -226,4 +233,4 @@ def build(opts: RunOptions) -> RunSetup:
                                           {"ber": opts.ber}, name="cli-ber"))
     chain = faults_mod.FaultChain(specs, seed)
     return RunSetup(opts, sc, seed, int(round(duration_s * 1e9)), crc_name, codec, frame_len,
-                    sc.bus.bit_rate_hz, chain)
+                    sc.bus.bit_rate_hz, chain, opts.coupling or sc.cluster.coupling)

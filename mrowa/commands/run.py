@@ -35,6 +35,10 @@ def register(sub) -> None:
     p.add_argument("--ber", type=probability, metavar="P",
                    help="i.i.d. bit errors at rate P on every chip-select, both directions")
     p.add_argument("--crc", metavar="NAME", help="the protocol's CRC (mrowa crc list)")
+    p.add_argument("--coupling", choices=("windowed", "tight"), default=None,
+                   help="how the world and the legs trade (docs/node-link.md): windowed, one "
+                        "exchange per [cluster] window_ms (the default), or tight, the 1 ms "
+                        "torque exchange every quantum")
     p.add_argument("--out", metavar="DIR", help="write frames.jsonl, ground truth and plots here")
     p.add_argument("--vcd", action="store_true", help="with --out: also write bus.vcd")
     p.add_argument("--realtime", action="store_true", help="pace virtual time to the wall clock")
@@ -63,7 +67,8 @@ def options(args) -> RunOptions:
         host_port = _free_port()
     opts = RunOptions(scenario_path=os.path.abspath(args.scenario) if args.scenario else None,
                       seed=args.seed, duration_s=args.duration, ber=args.ber, crc=args.crc,
-                      out_dir=out, vcd=args.vcd, realtime=args.realtime, host_port=host_port)
+                      out_dir=out, vcd=args.vcd, realtime=args.realtime, host_port=host_port,
+                      coupling=args.coupling)
     opts.validate()
     return opts
 

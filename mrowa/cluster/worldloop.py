@@ -1,0 +1,626 @@
+"""The world's loop: the virtual clock, the SPI wire, the UART, the physics and the books,
+advancing the master and the six legs over the node link (docs/node-link.md) one exchange
+window at a time. In tight coupling the window is the 1 ms quantum and the legs trade
+torques every quantum; in windowed coupling each leg integrates its own joints over the
+window against the load the world reports, and returns the torques it applied.
+
+One window [t0, t1), phase by phase (WorldLoop.window):
+
+1. bus (start): the transfers the master queued for the boundaries in [t0, t1) are
+   clocked to their last bit; their MOSI frames go to the legs, stamped with the tick at
+   which the leg takes them (the boundary of their queue).
+2. exchange: ADVANCE to every leg and, a window ahead of the legs, to the master for
+   its due quantum; the UART wire every quantum; the DONEs back.
+3. verdicts: the frames' verdicts booked, dead legs and the master's state noted.
+4. physics, quantum by quantum: each transfer is completed (MISO from the legs' data
+   registers as they were when its queue was taken, the IMU's answer, ledger, digest,
+   traces) once the physics has reached its time on the timestep grid; then MuJoCo steps
+   with the legs' torques, the IMU's truth is flushed, and the ground truth is sampled at
+   the gait ticks.
+5. pacing: progress, --realtime, and a launcher that has gone away.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mrowa.bus import nodelink
+from mrowa.bus.ledger import Ledger
+from mrowa.bus.spi import SpiWire
+from mrowa.cluster import runsetup
+from mrowa.cluster.options import RunOptions
+from mrowa.host.world_side import WorldHost
+
+FRAME_GAP_NS = 2_000            # CS high between two frames of the QSPI queue ...
+IMU_GAP_NS = 10_000             # ... and after an IMU frame: the part's stall (docs/imu.md)
+HOLD_AFTER_HALT_NS = 500_000_000
+SETTLE_AFTER_DONE_NS = 1_000_000_000
+PROGRESS_EVERY_NS = 100_000_000
+FALL_TILT_DEG = 45.0
+IMU_CS = runsetup.IMU_CS
+# where the world's wall time goes, per quantum (docs/cluster.md "Performance"); read
+# from the wall clock, so it is reported beside the run and never feeds into it
+PHASES = ("advance", "master", "host", "legs", "physics", "bus", "books")
+
+
+class Deferred:
+    """A receiver's verdict that arrives with its next DONE (the receiver is another
+    process). The wire binds the ledger entry to it; `resolve` books it."""
+
+    __slots__ = ("_book", "accepted", "result")
+
+    def __init__(self):
+        self._book = None
+        self.accepted = None
+        self.result = "pending"
+
+    def bind(self, book) -> None:
+        self._book = book
+
+    def resolve(self, accepted: bool, reason: str) -> None:
+        self.accepted, self.result = accepted, reason
+        if self._book is not None:
+            self._book(accepted, reason)
+            self._book = None
+
+
+class RemoteLeg:
+    """The wire's view of a leg that lives in another process: it takes its frames at
+    the tick of their queue's boundary and answers with the data register it had loaded
+    before that tick (P1.3)."""
+
+    remote = True
+
+    def __init__(self, leg: int, sock, pid: int):
+        self.leg = leg
+        self.sock = sock
+        self.pid = pid
+        self.alive = True
+        self.died_ns: int | None = None
+        self.miso = b""                  # what it drives in the transfers being completed
+        self.register = b""              # its data register before the ticks in `loaded` ...
+        self.loaded: list[tuple[int, bytes]] = []   # ... and as it loaded it since (tick, bytes)
+        self.take_ns = 0                 # the tick at which the frames now sent are taken
+        self.inbox: list[tuple[int, int, bytes]] = []   # (take ns, t ns, MOSI)
+        self.waiting: list[Deferred] = []     # verdicts due in the next DONE
+        self.pending: list[Deferred] = []     # verdicts for the frames in inbox
+        self.torque = np.zeros((1, 3))   # one row per quantum of the window
+        self.q_ref = np.zeros(3)
+
+    def register_before(self, t_ns: int) -> bytes:
+        """The data register as it was just before the tick at t_ns."""
+        out = self.register
+        for t, frame in self.loaded:
+            if t >= t_ns:
+                break
+            out = frame
+        return out
+
+    def forget_before(self, t_ns: int) -> None:
+        """No transfer taken before the tick at t_ns is left to complete."""
+        k = 0
+        for t, frame in self.loaded:
+            if t >= t_ns:
+                break
+            self.register = frame
+            k += 1
+        del self.loaded[:k]
+
+    # the wire's Slave interface
+    def miso_frame(self) -> bytes:
+        return self.miso
+
+    def receive(self, frame: bytes, t_ns: int) -> Deferred:
+        d = Deferred()
+        self.inbox.append((self.take_ns, t_ns, bytes(frame)))
+        self.pending.append(d)
+        return d
+
+
+@dataclass
+class Stats:
+    """What the summary needs, gathered as the run goes."""
+
+    t0_body: np.ndarray | None = None
+    yaw_unwrapped: float = 0.0
+    last_yaw: float | None = None
+    min_margin_mm: float = math.inf
+    margin_ticks: int = 0                # gait ticks sampled ...
+    margin_ticks_below_zero: int = 0     # ... and those with the margin below zero
+    falls: int = 0
+    fallen: bool = False
+    max_foot_error_mm: float = 0.0
+    sum_sq_foot_error: float = 0.0
+    n_foot_error: int = 0
+    samples: list = field(default_factory=list)
+    truth_rpy: dict = field(default_factory=dict)     # sample time -> (roll, pitch, yaw unwrapped)
+    attitude_err: list = field(default_factory=list)  # (t, roll, pitch, yaw error) rad
+    attitude_est: list = field(default_factory=list)  # (t, roll, pitch, yaw) the master's
+    tilt_max_deg: float = 0.0
+    tilt_ramp_max_deg: float | None = None
+
+
+class LoadRule:
+    """The windowed coupling's rule (docs/node-link.md): from the world's load on each
+    joint during a window, the load the legs integrate against in the next. "hold": the
+    last timestep's, constant; "mean": the window's mean, constant; "extrapolate": the
+    last timestep's, changing at the rate between the last two windows' ends."""
+
+    def __init__(self, rule: str, world):
+        self.rule = rule
+        self.inertia, self.torque = world.joint_load()   # at rest, before the first window
+        self.rate = np.zeros((6, 3))
+        self._end = self.torque
+        self._sum = np.zeros((6, 3))
+        self._n = 0
+        self._last: np.ndarray | None = None
+
+    @property
+    def every_quantum(self) -> bool:
+        return self.rule == "mean"
+
+    def sample(self, world) -> None:
+        """After a quantum of the window (every quantum for "mean")."""
+        inertia, torque = world.joint_load()
+        self._sum += torque
+        self._n += 1
+        self.inertia = inertia
+        self._end = torque
+
+    def close_window(self, window_s: float) -> None:
+        end = self._end
+        if self.rule == "mean" and self._n:
+            self.torque = self._sum / self._n
+        else:
+            self.torque = end
+        if self.rule == "extrapolate" and self._last is not None:
+            self.rate = (end - self._last) / window_s
+        self._last = end
+        self._sum[:] = 0.0
+        self._n = 0
+
+
+class WorldLoop:
+    """One run. `master_link` and the legs' links need only send(bytes) and recv(n) ->
+    bytes (b"" when closed): sockets, or in-process links (cluster/inprocess)."""
+
+    def __init__(self, opts: RunOptions, master_link, leg_links: dict, progress,
+                 watch_parent: bool = False, host: WorldHost | None = None):
+        self.opts = opts
+        self.setup = setup = runsetup.build(opts)
+        sc = setup.scenario
+        self.quantum = q = sc.cluster.quantum_ns
+        self.window = setup.window_ns
+        self.windowed = setup.coupling == "windowed"
+        self.duration_ns = setup.duration_ns
+        self.gait_tick_ns = sc.master.gait_tick_ns
+        self.master = master_link
+        self.legs = {i: RemoteLeg(i, *leg_links[i]) for i in sorted(leg_links)}
+        self.progress = progress
+        self.progress_line = getattr(progress, "line", lambda text: None)
+        self.watch_parent = watch_parent
+        welcome = nodelink.pack_welcome(q)
+        master_link.send(welcome)
+        for leg in self.legs.values():
+            leg.sock.send(welcome)
+
+        self.world = setup.world()
+        self.timestep = self.world.timestep_ns
+        self.ledger = Ledger()
+        self.wire = SpiWire(setup.frame_len, bit_rate=setup.bit_rate, faults=setup.faults,
+                            ledger=self.ledger, codec=setup.codec, judge=self._judge_miso,
+                            tracers=tuple(setup.tracers()), cs_modes=runsetup.CS_MODES)
+        for i, leg in self.legs.items():
+            self.wire.attach(i - 1, leg)
+        self.imu = setup.imu(self.world, self.wire)   # the localisation module on CS6, if fitted
+        # the Bluetooth serial link (docs/host-link.md)
+        self.host = host if host is not None else WorldHost.build(opts, setup)
+        self.load = LoadRule(sc.cluster.load, self.world) if self.windowed else None
+
+        # the master's side: MISO frames for it, verdicts, what it said last
+        self.master_inbox: list[tuple[int, int, bytes]] = []
+        self.master_pending: list[Deferred] = []
+        self.master_waiting: list[Deferred] = []
+        self.master_until = 0            # the master and the UART have run to here
+        self.master_idle_until = 0
+        self.master_state = nodelink.MASTER_STANDING
+        self.failed_leg = 0
+        self.commanded = (0.0, 0.0, 0.0)
+        self.uart_rx = b""               # bytes for the master, kept while it idles
+        self.attitudes: list[tuple[int, tuple]] = []   # estimates waiting for their truth
+
+        # the bus: queues by boundary, then transfers started and not yet completed
+        self.queues: dict[int, list[tuple[int, int, bytes]]] = {}
+        self.in_flight: list[tuple[int, object]] = []  # (queue boundary, TransferResult)
+        self.first_frame = True
+
+        self.stats = Stats()
+        self.problems: list[str] = []
+        self.reported_dead: set[int] = set()
+        self.t = 0
+        self.end_ns = setup.duration_ns
+        self.halted_at: int | None = None
+        self.done_at: int | None = None
+        self.next_sample = 0
+        self.next_progress = 0
+        self.wall0 = time.monotonic()
+        self.spent = dict.fromkeys(PHASES, 0.0)
+        self.quanta = 0
+        self._mark = time.perf_counter()
+
+    # -- the run ----------------------------------------------------------------------
+
+    def run(self) -> dict:
+        try:
+            while self.t < self.end_ns:
+                if not self.window_step():
+                    break
+            self._complete_in_flight(math.inf)
+            # the MISO frames the idle master has not been shown yet: a last, empty
+            # quantum lets it judge them (no gait tick falls in it)
+            if self.master_pending:
+                self._send_master(self.t, uart=False)
+                self._recv_master(self.t, count=False)
+        finally:
+            self._shutdown()
+        return self._summary()
+
+    def window_step(self) -> bool:
+        """One window; False when the run must stop at once (the launcher is gone)."""
+        t0 = self.t
+        t1 = min(t0 + self.window, self.end_ns)
+        self._lap("books")
+        if self.master_until < t1 - self.quantum:    # the first window: its queues
+            self._run_master(t1 - self.quantum)
+        self._bus_start(t0, t1)
+        self._exchange(t0, t1)
+        self._verdicts(t1)
+        self._physics(t0, t1)
+        self.t = t1
+        self.quanta += (t1 - t0) // self.quantum
+        return self._pace(t1)
+
+    def _lap(self, phase: str) -> None:
+        """Book the wall time since the last lap to `phase`."""
+        now = time.perf_counter()
+        self.spent[phase] += now - self._mark
+        self._mark = now
+
+    # -- bus --------------------------------------------------------------------------
+
+    def _judge_miso(self, leg: int, miso: bytes) -> Deferred:
+        d = Deferred()
+        self.master_pending.append(d)
+        return d
+
+    def _bus_start(self, t0: int, t1: int) -> None:
+        """Clock the queues of the boundaries in [t0, t1): back to back from the
+        boundary at the bus's rate, a gap after each frame; MOSI reaches the legs."""
+        setup, wire = self.setup, self.wire
+        for b in sorted(k for k in self.queues if k < t1):
+            if b < t0:
+                raise RuntimeError(f"the queue of {b} ns was not clocked in its window")
+            transfers = self.queues.pop(b)
+            if self.first_frame:
+                self.first_frame = False
+                self.progress_line("first-frame")
+            for leg in self.legs.values():
+                leg.take_ns = b
+            t_x = b
+            for cs, mask, mosi in transfers:
+                setup.note_sent(cs, mosi, t_x)
+                x = wire.start(cs, mosi, t_x, cs_mask=mask)
+                self.in_flight.append((b, x))
+                t_x = x.end_ns + (IMU_GAP_NS if cs == IMU_CS else FRAME_GAP_NS)
+        self._lap("bus")
+
+    def _complete_in_flight(self, physics_ns: float) -> None:
+        """Complete, in order, the transfers whose time on the timestep grid the physics
+        has reached: the IMU answers from the truth up to then, each leg drives the data
+        register it had before its frames' tick."""
+        done = 0
+        ts = self.timestep
+        for b, x in self.in_flight:
+            if x.t_ns // ts * ts > physics_ns:
+                break
+            for leg in self.legs.values():
+                leg.miso = leg.register_before(b)
+            self.wire.complete(x)
+            self.master_inbox.append((x.t_ns, x.cs, x.miso))
+            done += 1
+        if done:
+            del self.in_flight[:done]
+
+    # -- exchange ---------------------------------------------------------------------
+
+    def _exchange(self, t0: int, t1: int) -> None:
+        """ADVANCE the legs over [t0, t1) and the master (with the UART) over the
+        quanta ending up to a window ahead; then the legs' DONEs."""
+        self._run_master(min(t1 + self.window - self.quantum, self.end_ns),
+                         lambda: self._send_legs(t0, t1))
+        self._recv_legs(t0, t1)
+
+    def _run_master(self, until: int, send_legs=None) -> None:
+        """The master's quanta and the UART's, in order, up to the one ending at
+        `until`; `send_legs` is called right after the first ADVANCE to the master, so
+        the legs run while the master does (or first, if the master is not due)."""
+        q = self.quantum
+        due = (self.master_idle_until // q + 1) * q
+        if send_legs is not None and due > until:
+            send_legs()
+            send_legs = None
+        e = self.master_until + q
+        while e <= until:
+            tx = b""
+            if self.master_idle_until < e:
+                self._send_master(e)
+                if send_legs is not None:
+                    send_legs()
+                    send_legs = None
+                tx = self._recv_master(e)
+            self.uart_rx += self.host.exchange(e, tx)   # the UART wire runs every quantum
+            self._lap("host")
+            self.master_until = e
+            e += q
+        if send_legs is not None:
+            send_legs()
+
+    def _send_master(self, t_end: int, uart: bool = True) -> None:
+        self.master.send(nodelink.pack_advance_master(
+            nodelink.AdvanceMaster(t_end, self.master_inbox, self.uart_rx if uart else b"")))
+        self.master_waiting, self.master_pending, self.master_inbox = self.master_pending, [], []
+        if uart:
+            self.uart_rx = b""
+        self._lap("advance")
+
+    def _recv_master(self, t_end: int, count: bool = True) -> bytes:
+        dm = nodelink.unpack_done_master(_recv(self.master, "master"))
+        for d, v in zip(self.master_waiting, dm.verdicts):
+            d.resolve(v, "" if v else "rejected by the master")
+        self.master_waiting = []
+        self._lap("master")
+        if not count:
+            return dm.uart
+        self.master_state, self.failed_leg, self.commanded = dm.state, dm.failed_leg, dm.commanded
+        if dm.attitude_rad is not None:
+            self.stats.attitude_est.append((dm.idle_until_ns - self.gait_tick_ns, *dm.attitude_rad))
+            self.attitudes.append((dm.idle_until_ns - self.gait_tick_ns, dm.attitude_rad))
+        self.master_idle_until = dm.idle_until_ns
+        if self.master_state == nodelink.MASTER_HALTED and self.halted_at is None:
+            self.halted_at = t_end
+            self.end_ns = min(self.end_ns, t_end + HOLD_AFTER_HALT_NS)
+            self.problems.append(f"the master stopped the walk at t = {t_end / 1e9:.3f} s: "
+                                 f"leg {self.failed_leg} failed its link")
+        if self.master_state == nodelink.MASTER_DONE and self.done_at is None:
+            self.done_at = t_end
+            self.end_ns = min(self.end_ns, t_end + SETTLE_AFTER_DONE_NS)
+        # the queue clocked at the boundary t_end (none at the run's last boundary:
+        # nobody would be advanced to receive it)
+        if dm.transfers and t_end < self.end_ns:
+            self.queues[t_end] = dm.transfers
+        return dm.uart
+
+    def _send_legs(self, t0: int, t1: int) -> None:
+        world = self.world
+        q, qd, contact = world.current_arrays()
+        q_rows, qd_rows = q.tolist(), qd.tolist()
+        load = self.load
+        for i, leg in self.legs.items():
+            if not leg.alive:
+                continue
+            if load is None:
+                msg = nodelink.pack_advance_leg_fast(
+                    t1, q_rows[i - 1], qd_rows[i - 1], contact[i - 1],
+                    [(t, f) for _take, t, f in leg.inbox])
+            else:
+                msg = nodelink.pack_advance_leg_window(nodelink.AdvanceLegWindow(
+                    t1, q_rows[i - 1], qd_rows[i - 1], bool(contact[i - 1]),
+                    load.inertia[i - 1].tolist(), load.torque[i - 1].tolist(),
+                    load.rate[i - 1].tolist(), leg.inbox))
+            leg.waiting, leg.pending, leg.inbox = leg.pending, [], []
+            try:
+                leg.sock.send(msg)
+            except OSError:
+                self._leg_died(leg, t0)
+        self._lap("advance")
+
+    def _recv_legs(self, t0: int, t1: int) -> None:
+        n = (t1 - t0) // self.quantum
+        for leg in self.legs.values():
+            if not leg.alive:
+                continue
+            try:
+                data = leg.sock.recv(nodelink.MAX_MESSAGE)
+            except OSError:
+                data = b""
+            if not data:
+                self._leg_died(leg, t0)
+                continue
+            if self.load is None:
+                tq, q_ref, _flags, verdicts, miso = nodelink.unpack_done_leg_fast(data)
+                leg.torque[0] = tq
+                registers = [(t0, miso)] if miso else ()    # empty: unchanged
+            else:
+                d = nodelink.unpack_done_leg_window(data)
+                if len(d.torque_nm) != n:
+                    raise nodelink.LinkError(f"leg {leg.leg}: DONE_LEG_WINDOW has "
+                                             f"{len(d.torque_nm)} torques for {n} quanta")
+                tq, q_ref, verdicts, registers = d.torque_nm, d.q_ref_rad, d.verdicts, d.registers
+                leg.torque = tq
+                if any(not t0 <= t < t1 for t, _ in registers):
+                    raise nodelink.LinkError(f"leg {leg.leg}: a data register loaded outside "
+                                             f"the window [{t0}, {t1}) ns")
+            if leg.waiting:
+                for d_, v in zip(leg.waiting, verdicts):
+                    d_.resolve(v, "" if v else "rejected by the leg")
+                for d_ in leg.waiting[len(verdicts):]:     # a node that said nothing
+                    d_.resolve(False, "no verdict from the leg")
+                leg.waiting = []
+            leg.q_ref = q_ref
+            leg.loaded.extend(registers)
+        self._lap("legs")
+
+    def _leg_died(self, leg: RemoteLeg, t_ns: int) -> None:
+        """A leg process is gone: its board is dead, its motors unpowered, and it drives
+        neither MISO nor reads MOSI any more (the wire sees no slave on its chip-select)."""
+        leg.alive = False
+        leg.died_ns = t_ns
+        leg.torque = np.zeros((1, 3))
+        self.wire.slaves.pop(leg.leg - 1, None)
+        for d in leg.waiting + leg.pending:
+            d.resolve(False, "lost: leg dead")
+        leg.waiting, leg.pending, leg.inbox = [], [], []
+
+    # -- verdicts ---------------------------------------------------------------------
+
+    def _verdicts(self, t1: int) -> None:
+        for i, leg in self.legs.items():
+            if not leg.alive and i not in self.reported_dead:
+                self.reported_dead.add(i)
+                self.problems.append(f"leg {i} (pid {leg.pid}) died: its link closed at "
+                                     f"t = {leg.died_ns / 1e9:.3f} s")
+
+    # -- physics ----------------------------------------------------------------------
+
+    def _physics(self, t0: int, t1: int) -> None:
+        world, q = self.world, self.quantum
+        n = (t1 - t0) // q
+        torque = np.zeros((n, 6, 3))
+        for i, leg in self.legs.items():
+            if leg.alive:
+                torque[:, i - 1] = leg.torque
+        load = self.load
+        for k in range(n):
+            c = t0 + k * q
+            if self.in_flight:
+                self._complete_in_flight(c)
+                self._lap("bus")
+            world.step_arrays(torque[k])
+            if self.imu is not None:
+                self.imu.flush(c + q)
+            if load is not None and (load.every_quantum or k == n - 1):
+                load.sample(world)
+            self._lap("physics")
+            if c + q >= self.next_sample:
+                self.next_sample += self.gait_tick_ns
+                self._sample(c + q)
+                self._lap("books")
+        if load is not None:
+            load.close_window((t1 - t0) * 1e-9)
+        oldest = self.in_flight[0][0] if self.in_flight else t1
+        for leg in self.legs.values():
+            leg.forget_before(oldest)
+        self._pair_attitudes(t1)
+
+    # -- sampling ---------------------------------------------------------------------
+
+    def _sample(self, t_ns: int) -> None:
+        """Ground truth, once per gait tick."""
+        world, stats, setup = self.world, self.stats, self.setup
+        q = world.current_arrays()[0]
+        gt = world.ground_truth()
+        stats.samples.append((t_ns, gt, np.array([leg.q_ref for leg in self.legs.values()]), q.copy()))
+        if stats.t0_body is None:
+            stats.t0_body = np.array(gt.body_position_mm[:2])
+        yaw = float(gt.body_rpy_rad[2])
+        if stats.last_yaw is not None:
+            stats.yaw_unwrapped += (yaw - stats.last_yaw + math.pi) % (2 * math.pi) - math.pi
+        stats.last_yaw = yaw
+        stats.truth_rpy[t_ns] = (float(gt.body_rpy_rad[0]), float(gt.body_rpy_rad[1]), stats.yaw_unwrapped)
+        if len(stats.truth_rpy) > 8:
+            del stats.truth_rpy[min(stats.truth_rpy)]
+        stats.min_margin_mm = min(stats.min_margin_mm, gt.stability_margin_mm)
+        stats.margin_ticks += 1
+        stats.margin_ticks_below_zero += gt.stability_margin_mm < 0.0
+        tilt = max(abs(math.degrees(gt.body_rpy_rad[0])), abs(math.degrees(gt.body_rpy_rad[1])))
+        stats.tilt_max_deg = max(stats.tilt_max_deg, tilt)
+        if setup.scenario.terrain.over_ramp(*gt.body_position_mm[:2]):
+            stats.tilt_ramp_max_deg = max(stats.tilt_ramp_max_deg or 0.0, tilt)
+        fallen = gt.body_on_ground or tilt > FALL_TILT_DEG
+        if fallen and not stats.fallen:
+            stats.falls += 1
+        stats.fallen = fallen
+        for e in setup.foot_errors_mm(q, t_ns):
+            stats.max_foot_error_mm = max(stats.max_foot_error_mm, e)
+            stats.sum_sq_foot_error += e * e
+            stats.n_foot_error += 1
+
+    def _pair_attitudes(self, t_ns: int) -> None:
+        """The master's estimates beside the world's truth at their gait ticks, once the
+        physics has passed them (the master runs a window ahead)."""
+        keep = []
+        for tick, est in self.attitudes:
+            if tick > t_ns:
+                keep.append((tick, est))
+                continue
+            truth = self.stats.truth_rpy.get(tick)
+            if truth is not None:
+                self.stats.attitude_err.append((tick, est[0] - truth[0], est[1] - truth[1],
+                                                est[2] - truth[2]))
+        self.attitudes = keep
+
+    # -- pacing -----------------------------------------------------------------------
+
+    def _pace(self, t: int) -> bool:
+        if t >= self.next_progress:
+            while self.next_progress <= t:
+                self.next_progress += PROGRESS_EVERY_NS
+            self.progress(t, self.end_ns)
+            if self.watch_parent and os.getppid() == 1:
+                # the launcher is gone (killed outright): do not linger
+                self.problems.append("the launcher went away")
+                return False
+        if self.opts.realtime:
+            lag = t / 1e9 - (time.monotonic() - self.wall0)
+            if lag > 0:
+                time.sleep(lag)
+        self._lap("books")
+        return True
+
+    # -- the end ----------------------------------------------------------------------
+
+    def _shutdown(self) -> None:
+        for s in [self.master] + [leg.sock for leg in self.legs.values()]:
+            try:
+                s.send(nodelink.pack_shutdown())
+                s.close()
+            except OSError:
+                pass
+
+    def _summary(self) -> dict:
+        # frames still in flight when the run ended never got a verdict: book them as lost
+        for d in self.master_waiting + self.master_pending:
+            d.resolve(False, "run ended")
+        for leg in self.legs.values():
+            for d in leg.waiting + leg.pending:
+                d.resolve(False, "run ended")
+        self.wire.finish()                 # closes the traces, checks the ledger invariant
+        self.progress(self.t, self.end_ns)
+        result = self.setup.summary(self.world, self.wire, self.ledger, self.stats, self.t,
+                                    self.problems, self.commanded, self.legs, self.wall0, self.imu)
+        host_result = self.host.finish(self.opts.out_dir)
+        result["files"].update(host_result.pop("files", {}))
+        result.update(host_result)
+        q = self.quanta
+        result["world_phase_us"] = {k: v / q * 1e6 if q else 0.0 for k, v in self.spent.items()}
+        result["coupling"] = self.setup.coupling
+        result["window_ns"] = self.window
+        return result
+
+
+def _recv(sock, name: str) -> bytes:
+    data = sock.recv(nodelink.MAX_MESSAGE)
+    if not data:
+        raise ConnectionError(f"{name} closed its link")
+    return data
+
+
+def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
+             watch_parent: bool = False, host: WorldHost | None = None) -> dict:
+    """The run itself: WorldLoop(...).run()."""
+    return WorldLoop(opts, master_sock, leg_socks, progress, watch_parent, host).run()
