@@ -198,20 +198,17 @@ def _children_of(pid):
     return [int(x) for x in out.stdout.split()]
 
 
-def _world_took_every_node(launcher_pid) -> bool:
-    """The world has accepted all seven nodes: its listening socket (its run folder's
-    world.sock, flagged __SO_ACCEPTCON in /proc/net/unix) is closed, the run under way."""
-    for child in _children_of(launcher_pid):
-        try:
-            cmd = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if b"mrowa.cluster.world_node" in cmd:
-            sock = os.path.join(os.path.dirname(cmd[cmd.index(b"--config") + 1].decode()), "world.sock")
-            listening = [ln for ln in Path("/proc/net/unix").read_text().splitlines()[1:]
-                         if ln.split()[-1] == sock and int(ln.split()[3], 16) & 0x10000]
-            return not listening
-    return False
+def _said_its_hello(pid) -> bool:
+    """Node `pid` has said HELLO: its main thread sleeps in a receive on its link (the
+    world's WELCOME, or the next ADVANCE), past its start-up. The links are socket pairs,
+    so there is no listening socket to watch; a leg killed before its HELLO is booked dead
+    from the start, and this test is about a leg that was in the run."""
+    try:
+        wchan = Path(f"/proc/{pid}/wchan").read_text()
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return True                       # gone: the test's assertions will tell
+    return state == "S" and "skb" in wchan   # __skb_wait_for_more_packets: a SEQPACKET recv
 
 
 def test_kill_9_of_a_leg_halts_the_robot_and_exits_1_naming_the_node(short_walk, tmp_path):
@@ -230,8 +227,9 @@ def test_kill_9_of_a_leg_halts_the_robot_and_exits_1_naming_the_node(short_walk,
                 leg_pid = child
         time.sleep(0.2)
     assert leg_pid is not None
-    while p.poll() is None and not _world_took_every_node(p.pid):   # not before leg 3 is in
-        time.sleep(0.1)
+    deadline = time.monotonic() + 60          # (a kernel that hides wchan: the deadline)
+    while p.poll() is None and not _said_its_hello(leg_pid) and time.monotonic() < deadline:
+        time.sleep(0.1)                       # not before leg 3 is in
     os.kill(leg_pid, signal.SIGKILL)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 1
@@ -256,29 +254,75 @@ def _popen_as_from_a_terminal(args, **kw):
         signal.signal(signal.SIGINT, old)
 
 
+def _own_tmpdir(tmp_path):
+    """A temporary folder of the test's own for the run's processes (TMPDIR): what the
+    run leaves behind is looked for there, never in the shared one."""
+    d = tmp_path / "tmp"
+    d.mkdir()
+    return d, dict(os.environ, TMPDIR=str(d))
+
+
+def _started(p):
+    """Block until the launcher's first progress line: the world is in its loop, so
+    all eight processes are up and linked."""
+    line = p.stderr.readline()
+    assert "simulated" in line, line
+    kids = _children_of(p.pid)
+    assert len(kids) == 8, kids
+    return kids
+
+
+def _wait_gone(pids, timeout_s=60.0):
+    """Wait (on pidfds: no polling) until every process has exited."""
+    import select
+    fds = []
+    for pid in pids:
+        try:
+            fds.append(os.pidfd_open(pid))
+        except ProcessLookupError:
+            pass                                  # gone already
+    try:
+        deadline = time.monotonic() + timeout_s
+        waiting = list(fds)
+        while waiting:
+            ready, _, _ = select.select(waiting, [], [], max(0.0, deadline - time.monotonic()))
+            assert ready, f"{len(waiting)} processes still running"
+            waiting = [f for f in waiting if f not in ready]
+    finally:
+        for f in fds:
+            os.close(f)
+
+
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
                          ids=["ctrl-c", "sigterm"])
 def test_ctrl_c_shuts_everything_down_cleanly(short_walk, tmp_path, request, sig, code):
     sc = scenario(tmp_path, "long", 60.0, "[[commands]]\nat_s = 0.2\nwalk_mm = 900.0\n")
-    # the run's folder in a folder of this test's own (short: a UNIX socket's path has
-    # room for 107 bytes, and pytest's tmp_path can be most of that)
-    tmp = Path(tempfile.mkdtemp(prefix="mrowa-test-"))
-    request.addfinalizer(lambda: shutil.rmtree(tmp, ignore_errors=True))
-    p = _popen_as_from_a_terminal([sys.executable, "-m", "mrowa", "run", sc, "--no-progress"],
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                  env={**os.environ, "TMPDIR": str(tmp)})
-    # signalled once all eight are up and the world is listening (an event, not a time)
-    while not (len(_children_of(p.pid)) == 8 and list(tmp.glob("mrowa-run-*/world.sock"))):
-        assert p.poll() is None, p.communicate()
-        time.sleep(0.05)
-    kids = _children_of(p.pid)
+    tmp, env = _own_tmpdir(tmp_path)
+    p = _popen_as_from_a_terminal([sys.executable, "-m", "mrowa", "run", sc],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    kids = _started(p)
     p.send_signal(sig)
     out, err = p.communicate(timeout=30)
     assert p.returncode == code, (p.returncode, out[-1500:], err[-1500:])
     assert "Traceback" not in err and "Exception ignored" not in err, err[-1500:]
     for k in kids:
         assert not Path(f"/proc/{k}").exists() or b"zombie" in Path(f"/proc/{k}/status").read_bytes().lower()
-    assert not list(tmp.glob("mrowa-run-*"))
+    assert list(tmp.iterdir()) == []
+
+
+def test_kill_9_of_the_launcher_leaves_no_process_and_no_file(tmp_path):
+    """The links are socket pairs and the run options an anonymous memory file: a
+    launcher killed outright leaves nothing on disk, and its eight processes, seeing
+    their links close, exit by themselves."""
+    sc = scenario(tmp_path, "long", 60.0, "[[commands]]\nat_s = 0.2\nwalk_mm = 900.0\n")
+    tmp, env = _own_tmpdir(tmp_path)
+    p = subprocess.Popen([sys.executable, "-m", "mrowa", "run", sc], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=env)
+    kids = _started(p)
+    p.kill()
+    p.communicate(timeout=30)
+    _wait_gone(kids)
+    assert list(tmp.iterdir()) == []
 
 
 def test_the_in_process_twin_gives_the_same_run_bit_for_bit(short_walk):

@@ -1,8 +1,11 @@
 """The launcher: starts the world, the master and six legs as separate processes,
-watches them, shows progress, and leaves no process and no socket file behind.
+watches them, shows progress, and leaves no process and no file behind.
 
-The listening socket is bound here and handed to the world process as an inherited file
-descriptor, so the nodes can connect at once, without a race against the world's start.
+Nothing of a run is on disk: each node's link is a connected socket pair whose ends are
+handed to the world and to the node as inherited descriptors, the run options are an
+anonymous memory file every process inherits, and the world prints the result on its
+stdout. So even a launcher killed outright (kill -9) leaves no folder, no socket file;
+the world and the nodes then see their links close and exit.
 """
 
 from __future__ import annotations
@@ -10,12 +13,10 @@ from __future__ import annotations
 import json
 import os
 import selectors
-import shutil
 import signal
 import socket
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -121,44 +122,42 @@ def launch(opts: RunOptions, progress: bool = True, on_start=None, on_truth=None
 
 
 def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None) -> RunOutcome:
-    rundir = Path(tempfile.mkdtemp(prefix="mrowa-run-"))
-    sock_path = str(rundir / "world.sock")
-    config = rundir / "run.json"
-    result_path = rundir / "result.json"
-    opts.write(config)
-    listener = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-    listener.bind(sock_path)
-    listener.listen(16)
+    from mrowa.cluster.world_node import RESULT_PREFIX
+    config = opts.memfd()
+    pairs = [socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET) for _ in NODE_NAMES[1:]]
     procs: list[subprocess.Popen] = []
     bar = Progress(progress)
     t_wall0 = time.monotonic()
     env = dict(os.environ)
     env.setdefault("PYTHONHASHSEED", "0")
+    cfg = ["--config-fd", str(config)]
     try:
-        common = ["--config", str(config)]
+        world_ends = [a.fileno() for a, _ in pairs]
         world = subprocess.Popen(
-            _python() + ["mrowa.cluster.world_node", *common, "--listen-fd", str(listener.fileno()),
-                         "--result", str(result_path)],
-            pass_fds=[listener.fileno()], stdout=subprocess.PIPE, start_new_session=True, env=env)
+            _python() + ["mrowa.cluster.world_node", *cfg,
+                         "--link-fds", ",".join(map(str, world_ends))],
+            pass_fds=[config, *world_ends], stdout=subprocess.PIPE, start_new_session=True, env=env)
         procs.append(world)
-        listener.close()
-        procs.append(subprocess.Popen(
-            _python() + ["mrowa.cluster.master_node", *common, "--socket", sock_path],
-            start_new_session=True, env=env))
-        for leg in range(1, 7):
+        for a, _ in pairs:
+            a.close()
+        nodes = [["mrowa.cluster.master_node"]] + [["mrowa.cluster.leg_node", "--leg", str(leg)]
+                                                    for leg in range(1, 7)]
+        for argv, (_, b) in zip(nodes, pairs):
             procs.append(subprocess.Popen(
-                _python() + ["mrowa.cluster.leg_node", *common, "--socket", sock_path,
-                             "--leg", str(leg)],
-                start_new_session=True, env=env))
+                _python() + [*argv, *cfg, "--link-fd", str(b.fileno())],
+                pass_fds=[config, b.fileno()], start_new_session=True, env=env))
+            b.close()
+        os.close(config)
+        config = None
         if on_start is not None:
             on_start(procs)
-        first_frame = _watch(world, procs, bar, on_truth)
+        first_frame, result_text = _watch(world, procs, bar, RESULT_PREFIX, on_truth)
         bar.close()
         exits = _reap(procs)
-        if not result_path.exists():
+        if result_text is None:
             raise CheckFailed("the world ended without a result: "
                               + "; ".join(e.describe() for e in exits if e.returncode))
-        result = json.loads(result_path.read_text())
+        result = json.loads(result_text)
         return RunOutcome(result, exits, time.monotonic() - t_wall0,
                           first_frame - t_wall0 if first_frame is not None else None)
     except BaseException:
@@ -166,30 +165,38 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None) -> RunOut
         _reap(procs, force=True)
         raise
     finally:
-        listener.close()
-        shutil.rmtree(rundir, ignore_errors=True)
+        for a, b in pairs:
+            a.close()
+            b.close()
+        if config is not None:
+            os.close(config)
 
 
 def _watch(world: subprocess.Popen, procs: list[subprocess.Popen], bar: Progress,
-           on_truth=None) -> float | None:
-    """Follow the world's progress lines until it exits, handing its truth lines to
-    `on_truth`. Returns the monotonic time at which the world reported the first SPI
-    frame."""
+           result_prefix: str, on_truth=None) -> tuple[float | None, str | None]:
+    """Follow the world's lines until its stdout closes (it exited): progress, the first
+    SPI frame, the truth lines (handed to `on_truth`) and the result. Returns (the
+    monotonic time of the first frame, the result's JSON)."""
     from mrowa.host.truth import TAG, parse_line
     sel = selectors.DefaultSelector()
     sel.register(world.stdout, selectors.EVENT_READ)
     buf = b""
     first_frame = None
+    result = None
+    prefix = result_prefix.encode()
     while True:
         for _key, _ in sel.select(timeout=0.5):
-            chunk = os.read(world.stdout.fileno(), 4096)
+            chunk = os.read(world.stdout.fileno(), 1 << 16)
             if not chunk:
                 sel.unregister(world.stdout)
                 _wait(world)
-                return first_frame
+                return first_frame, result
             buf += chunk
             *lines, buf = buf.split(b"\n")
             for line in lines:
+                if line.startswith(prefix):
+                    result = line[len(prefix):].decode()
+                    continue
                 parts = line.split()
                 if len(parts) == 3 and parts[0] == b"progress":
                     bar.update(int(parts[1]), int(parts[2]))
@@ -199,8 +206,6 @@ def _watch(world: subprocess.Popen, procs: list[subprocess.Popen], bar: Progress
                     truth = parse_line(line)
                     if truth is not None:
                         on_truth(truth)
-        if world.poll() is not None:
-            return first_frame
 
 
 def _reap(procs: list[subprocess.Popen], force: bool = False, grace_s: float = 5.0) -> list[NodeExit]:

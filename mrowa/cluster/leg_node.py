@@ -1,6 +1,6 @@
 """A leg process: the HCS12 leg firmware on its board (plant/board.py) with its SPI
 slave, on the node link. `python -m mrowa.cluster.leg_node --config run.json
---socket PATH --leg N`"""
+--socket PATH --leg N` (or --config-fd / --link-fd: descriptors the launcher passes down)"""
 
 from __future__ import annotations
 
@@ -117,13 +117,12 @@ class LegProcess:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="mrowa.cluster.leg_node")
-    p.add_argument("--config", required=True)
-    p.add_argument("--socket", required=True)
+    noderuntime.add_link_arguments(p)
     p.add_argument("--leg", type=int, required=True, choices=range(1, 7))
     args = p.parse_args(argv)
-    proc = LegProcess(args.leg, RunOptions.read(args.config))
+    proc = LegProcess(args.leg, noderuntime.options(args))
     hello = nodelink.Hello(nodelink.KIND_LEG, args.leg, proc.frame_len, os.getpid())
-    return noderuntime.serve(args.socket, hello, proc.on_welcome, proc.on_advance)
+    return noderuntime.serve(noderuntime.link(args), hello, proc.on_welcome, proc.on_advance)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """The master process: the central unit's firmware (firmware/master/central.py) on the
-node link. `python -m mrowa.cluster.master_node --config run.json --socket PATH`"""
+node link. `python -m mrowa.cluster.master_node --config run.json --socket PATH` (or --config-fd /
+--link-fd: descriptors the launcher passes down)"""
 
 from __future__ import annotations
 
@@ -78,13 +79,12 @@ class MasterNode:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="mrowa.cluster.master_node")
-    p.add_argument("--config", required=True)
-    p.add_argument("--socket", required=True)
+    noderuntime.add_link_arguments(p)
     args = p.parse_args(argv)
-    opts = RunOptions.read(args.config)
+    opts = noderuntime.options(args)
     node = MasterNode(build(opts), *host_link(opts))
     hello = nodelink.Hello(nodelink.KIND_MASTER, 0, 0, os.getpid())
-    return noderuntime.serve(args.socket, hello, node.on_welcome, node.on_advance)
+    return noderuntime.serve(noderuntime.link(args), hello, node.on_welcome, node.on_advance)
 
 
 if __name__ == "__main__":

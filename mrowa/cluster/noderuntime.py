@@ -1,5 +1,6 @@
-"""What every node process shares: connect to the world's socket, say HELLO, then answer
-ADVANCE with DONE until SHUTDOWN (or until the world goes away)."""
+"""What every node process shares: its link to the world (a socket path to connect to,
+or a connected descriptor the launcher passed down), say HELLO, then answer ADVANCE with
+DONE until SHUTDOWN (or until the world goes away)."""
 
 from __future__ import annotations
 
@@ -21,15 +22,35 @@ def connect(path: str) -> socket.socket:
     return s
 
 
-def serve(path: str, hello: nodelink.Hello, on_welcome: Callable[[int, int], None],
+def add_link_arguments(p) -> None:
+    """--config PATH | --config-fd N, --socket PATH | --link-fd N."""
+    cfg = p.add_mutually_exclusive_group(required=True)
+    cfg.add_argument("--config", help="the run options (JSON file)")
+    cfg.add_argument("--config-fd", type=int, help="the run options, an inherited descriptor")
+    link = p.add_mutually_exclusive_group(required=True)
+    link.add_argument("--socket", help="the world's UNIX socket to connect to")
+    link.add_argument("--link-fd", type=int, help="a connected SOCK_SEQPACKET descriptor")
+
+
+def options(args):
+    from mrowa.cluster.options import RunOptions
+    return RunOptions.read(args.config) if args.config else RunOptions.read_fd(args.config_fd)
+
+
+def link(args) -> socket.socket:
+    if args.socket:
+        return connect(args.socket)
+    return socket.socket(fileno=args.link_fd)
+
+
+def serve(sock: socket.socket, hello: nodelink.Hello, on_welcome: Callable[[int, int], None],
           on_advance: Callable[[bytes], bytes]) -> int:
-    """Run one node: returns the process exit code."""
+    """Run one node on its link `sock`: returns the process exit code."""
     # The launcher owns Ctrl-C; a node ends when the world says so or disappears.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # SIGTERM (the launcher's cleanup) ends a node at once, even in the middle of its
     # own exit: it holds no files, and the kernel closes its socket
     signal.signal(signal.SIGTERM, lambda *_: os._exit(0))
-    sock = connect(path)
     try:
         sock.send(nodelink.pack_hello(hello))
         welcome = sock.recv(RECV_MAX)

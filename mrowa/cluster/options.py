@@ -1,9 +1,12 @@
-"""Run options: the scenario and the command-line overrides, written by the launcher to
-run.json and read back by every process, so all of them build the same run."""
+"""Run options: the scenario and the command-line overrides, as JSON, read by every
+process so all of them build the same run. The launcher hands them over in an anonymous
+memory file (an inherited descriptor: nothing on disk); the conformance harness writes
+run.json for the node under test."""
 
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -44,14 +47,42 @@ class RunOptions:
             except InputError as e:
                 raise InputError(f"argument --crc: {e}") from None
 
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
     def write(self, path: Path) -> None:
-        path.write_text(json.dumps(asdict(self), sort_keys=True))
+        path.write_text(self.to_json())
+
+    def memfd(self) -> int:
+        """An anonymous memory file holding the options, for child processes to inherit
+        (Linux memfd: gone with the last descriptor, whatever ends the run)."""
+        fd = os.memfd_create("mrowa-run-options", os.MFD_CLOEXEC)
+        os.write(fd, self.to_json().encode())
+        return fd
+
+    @classmethod
+    def read_fd(cls, fd: int) -> "RunOptions":
+        where = f"run options (descriptor {fd})"
+        try:
+            size = os.fstat(fd).st_size
+            text = os.pread(fd, size, 0).decode()
+        except (OSError, UnicodeDecodeError) as e:
+            raise InputError(f"{where}: cannot read: {e}") from None
+        return cls.parse(text, where)
 
     @classmethod
     def read(cls, path: str | Path) -> "RunOptions":
         try:
-            raw = json.loads(Path(path).read_text())
-        except (OSError, ValueError) as e:
+            text = Path(path).read_text()
+        except OSError as e:
+            raise InputError(f"{path}: cannot read run options: {e}") from None
+        return cls.parse(text, str(path))
+
+    @classmethod
+    def parse(cls, text: str, path: str) -> "RunOptions":
+        try:
+            raw = json.loads(text)
+        except ValueError as e:
             raise InputError(f"{path}: cannot read run options: {e}") from None
         if not isinstance(raw, dict):
             raise InputError(f"{path}: run options must be a JSON object")

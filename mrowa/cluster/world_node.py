@@ -1,8 +1,13 @@
 """The world process: the virtual clock, the SPI wire with its fault chain, ledger and
-traces, and the MuJoCo physics. It advances the master and the six legs in lockstep
-quanta over the node link (docs/node-link.md) and writes the run's result.
+traces, the UART and the MuJoCo physics (mrowa/cluster/worldloop.py). It advances the
+master and the six legs over the node link (docs/node-link.md) and prints the run's
+result as its last line of stdout.
 
-    python -m mrowa.cluster.world_node --config run.json --listen-fd N --result result.json
+    python -m mrowa.cluster.world_node --config-fd N --link-fds A,B,C,D,E,F,G
+
+The launcher passes the run options as an anonymous memory file and the world's end of
+a connected socket pair per node, the master's first, then legs 1..6 (nothing on disk);
+each node's HELLO must say the same.
 """
 
 from __future__ import annotations
@@ -12,50 +17,61 @@ import json
 import os
 import socket
 import sys
-from pathlib import Path
 
 from mrowa.bus import nodelink
 from mrowa.cluster.options import RunOptions
 from mrowa.cluster.worldloop import FRAME_GAP_NS, IMU_GAP_NS, PHASES, lockstep  # noqa: F401
 from mrowa.errors import InputError
 
-ACCEPT_TIMEOUT_S = 60.0
+HELLO_TIMEOUT_S = 60.0
+RESULT_PREFIX = "result "
 
 
-def _accept_nodes(listener: socket.socket) -> tuple[socket.socket, dict[int, tuple[socket.socket, int]]]:
-    listener.settimeout(ACCEPT_TIMEOUT_S)
-    master = None
+def greet(links: list[socket.socket]) -> tuple[socket.socket, dict[int, tuple[socket.socket, int]]]:
+    """Each node's HELLO on its link, links in the launcher's order (the master, then
+    legs 1..6). A leg whose link closes before its HELLO (killed during start-up) is a
+    dead leg from the start, pid 0; the run goes on without it, as it would later."""
     legs: dict[int, tuple[socket.socket, int]] = {}
-    while master is None or len(legs) < 6:
-        conn, _ = listener.accept()
+    master = None
+    for k, conn in enumerate(links):
+        conn.settimeout(HELLO_TIMEOUT_S)
+        try:
+            data = conn.recv(nodelink.MAX_MESSAGE)
+        except OSError:
+            data = b""
         conn.settimeout(None)
-        hello = nodelink.unpack_hello(conn.recv(nodelink.MAX_MESSAGE))
-        if hello.kind == nodelink.KIND_MASTER and master is None:
+        if not data:
+            if k == 0:
+                raise nodelink.LinkError("the master closed its link before its HELLO")
+            legs[k] = (conn, 0)
+            continue
+        hello = nodelink.unpack_hello(data)
+        want = (nodelink.KIND_MASTER, 0) if k == 0 else (nodelink.KIND_LEG, k)
+        if (hello.kind, hello.leg) != want:
+            raise nodelink.LinkError(f"link {k}: unexpected HELLO {hello}")
+        if k == 0:
             master = conn
-        elif hello.kind == nodelink.KIND_LEG and 1 <= hello.leg <= 6 and hello.leg not in legs:
-            legs[hello.leg] = (conn, hello.pid)
         else:
-            conn.close()
-            raise nodelink.LinkError(f"unexpected HELLO {hello}")
+            legs[k] = (conn, hello.pid)
+    if master is None or len(legs) != 6:
+        raise nodelink.LinkError(f"expected the master and six legs on {len(links)} links")
     return master, legs
 
 
-def run(opts: RunOptions, listener: socket.socket, progress) -> dict:
-    master_sock, leg_socks = _accept_nodes(listener)
-    listener.close()
-    return lockstep(opts, master_sock, leg_socks, progress, watch_parent=True)
+def run(opts: RunOptions, links: list[socket.socket], progress) -> dict:
+    master, legs = greet(links)
+    return lockstep(opts, master, legs, progress, watch_parent=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="mrowa.cluster.world_node")
-    p.add_argument("--config", required=True)
-    p.add_argument("--listen-fd", type=int, required=True)
-    p.add_argument("--result", required=True)
+    p.add_argument("--config-fd", type=int, required=True)
+    p.add_argument("--link-fds", required=True, help="comma-separated descriptors, one a node")
     args = p.parse_args(argv)
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the launcher owns Ctrl-C
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(3))
-    listener = socket.socket(fileno=args.listen_fd)
+    links = [socket.socket(fileno=int(fd)) for fd in args.link_fds.split(",")]
 
     def progress(t_ns: int, total_ns: int) -> None:
         sys.stdout.write(f"progress {t_ns} {total_ns}\n")
@@ -68,8 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     progress.line = line
 
     try:
-        opts = RunOptions.read(args.config)
-        result = run(opts, listener, progress)
+        opts = RunOptions.read_fd(args.config_fd)
+        result = run(opts, links, progress)
     except InputError as e:
         print(f"world: {e}", file=sys.stderr)
         return 2
@@ -78,7 +94,11 @@ def main(argv: list[str] | None = None) -> int:
         # told the nodes to shut down. Quiet the interpreter's last flush of stdout.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
-    Path(args.result).write_text(json.dumps(result, sort_keys=True))
+    try:
+        line(RESULT_PREFIX + json.dumps(result, sort_keys=True))
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     return 0
 
 

@@ -204,10 +204,6 @@ class WorldLoop:
         self.progress = progress
         self.progress_line = getattr(progress, "line", lambda text: None)
         self.watch_parent = watch_parent
-        welcome = nodelink.pack_welcome(q)
-        master_link.send(welcome)
-        for leg in self.legs.values():
-            leg.sock.send(welcome)
 
         self.world = setup.world()
         self.timestep = self.world.timestep_ns
@@ -218,6 +214,13 @@ class WorldLoop:
         for i, leg in self.legs.items():
             self.wire.attach(i - 1, leg)
         self.imu = setup.imu(self.world, self.wire)   # the localisation module on CS6, if fitted
+        welcome = nodelink.pack_welcome(q)
+        master_link.send(welcome)
+        for leg in self.legs.values():
+            try:
+                leg.sock.send(welcome)
+            except OSError:                            # gone before the run began
+                self._leg_died(leg, 0)
         # the Bluetooth serial link (docs/host-link.md)
         self.host = host if host is not None else WorldHost.build(opts, setup)
         self.load = LoadRule(sc.cluster.load, self.world) if self.windowed else None
@@ -482,7 +485,8 @@ class WorldLoop:
         for i, leg in self.legs.items():
             if not leg.alive and i not in self.reported_dead:
                 self.reported_dead.add(i)
-                self.problems.append(f"leg {i} (pid {leg.pid}) died: its link closed at "
+                who = f"pid {leg.pid}" if leg.pid else "before its HELLO"
+                self.problems.append(f"leg {i} ({who}) died: its link closed at "
                                      f"t = {leg.died_ns / 1e9:.3f} s")
 
     # -- physics ----------------------------------------------------------------------

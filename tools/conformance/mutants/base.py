@@ -10,18 +10,16 @@ from typing import Callable
 from mrowa.bus import nodelink
 from mrowa.cluster import noderuntime
 from mrowa.cluster.leg_node import LegProcess
-from mrowa.cluster.options import RunOptions
 from mrowa.firmware.protocol.slave import LegEndpoint
 
 
 def main(name: str, patch: Callable[[LegEndpoint], None], argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog=f"mrowa.tools.conformance.mutants.{name}")
-    p.add_argument("--config", required=True)
-    p.add_argument("--socket", required=True)
+    noderuntime.add_link_arguments(p)
     p.add_argument("--leg", type=int, required=True, choices=range(1, 7))
     args = p.parse_args(argv)
-    proc = LegProcess(args.leg, RunOptions.read(args.config))
+    proc = LegProcess(args.leg, noderuntime.options(args))
     patch(proc.slave.endpoint)
     proc.slave._load()                  # the power-on response through the patched endpoint
     hello = nodelink.Hello(nodelink.KIND_LEG, args.leg, proc.frame_len, os.getpid())
-    return noderuntime.serve(args.socket, hello, proc.on_welcome, proc.on_advance)
+    return noderuntime.serve(noderuntime.link(args), hello, proc.on_welcome, proc.on_advance)
