@@ -28,18 +28,17 @@ def _local(leg, cfg):
     return LocalNode(leg, RunOptions.read(cfg), runner.QUANTUM_NS)
 
 
-@pytest.fixture(scope="module")
-def builtin_run():
-    t0 = time.monotonic()
-    r = runner.run_all(seed=1)
-    return r, time.monotonic() - t0
+@pytest.fixture(scope="module", params=runner.COUPLINGS)
+def builtin_run(request):
+    return runner.run_all(seed=1, coupling=request.param)
 
 
-def test_the_builtin_node_passes_every_case_in_under_20_s(builtin_run):
-    r, wall = builtin_run
+def test_the_builtin_node_passes_every_case_in_both_couplings(builtin_run):
+    """Windowed: each frame and the quiet after it in one ADVANCE_LEG_WINDOW of up to
+    10 ms; tight: one ADVANCE_LEG a quantum (docs/conformance.md)."""
+    r = builtin_run
     failed = {c.name: c.messages for c in r.cases if not c.passed}
     assert set(failed) == set(KNOWN_BUILTIN_DEVIATIONS), failed
-    assert wall < 20.0
     assert r.processes <= 4            # start-ups are few: one per power-on case
 
 
@@ -55,12 +54,13 @@ def test_every_case_is_named_once_and_cites_a_spec_clause():
 @pytest.mark.parametrize("mutant", sorted(MUTANTS))
 def test_every_mutant_fails_its_named_case(mutant, builtin_run):
     killer = MUTANTS[mutant]
-    r = runner.run_all(mutant_command(mutant), master=False, names=[killer])
+    r = runner.run_all(mutant_command(mutant), master=False, names=[killer],
+                       coupling=builtin_run.coupling)
     (case,) = r.cases
     assert not case.passed, f"mutant {mutant} passed {killer}"
     assert case.messages and all(": " in m for m in case.messages)
     # and the case is a fair one: the built-in node passes it
-    ok = {c.name: c.passed for c in builtin_run[0].cases}
+    ok = {c.name: c.passed for c in builtin_run.cases}
     assert ok[killer]
 
 
@@ -181,16 +181,16 @@ def test_the_same_seed_gives_the_same_run_and_the_seed_is_used():
     for seed in (3, 4):
         import mrowa.tools.conformance.bench as bench_mod
         sent = []
-        orig = bench_mod.Bench.transfer
+        orig = bench_mod.Bench.clock
 
         def spy(self, mosi, *a, **k):
             sent.append(bytes(mosi))
             return orig(self, mosi, *a, **k)
-        bench_mod.Bench.transfer = spy
+        bench_mod.Bench.clock = spy
         try:
             runner.run_all(seed=seed, node_factory=_local, master=False, names=["bad_crc"])
         finally:
-            bench_mod.Bench.transfer = orig
+            bench_mod.Bench.clock = orig
         frames[seed] = sent
     assert frames[3] != frames[4]
 

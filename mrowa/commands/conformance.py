@@ -21,6 +21,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=seed_value, default=1, help="run seed (default 1)")
     p.add_argument("--case", action="append", metavar="NAME",
                    help="run only this case (repeatable)")
+    p.add_argument("--coupling", choices=("windowed", "tight"), default="windowed",
+                   help="the node link's coupling (docs/node-link.md): windowed, up to 10 ms "
+                        "an ADVANCE_LEG_WINDOW (the default), or tight, 1 ms an ADVANCE_LEG")
     p.add_argument("--no-master", action="store_true", help="skip the master-side cases")
     p.add_argument("--junit", metavar="FILE", help="write JUnit XML here")
     p.add_argument("--list", action="store_true", help="list the cases and exit")
@@ -51,7 +54,7 @@ def run(args) -> int:
     if args.node is not None and not args.node.strip():
         raise InputError("argument --node: empty command")
     result = runner.run_all(args.node, leg=args.leg, seed=args.seed,
-                            master=not args.no_master, names=args.case)
+                            master=not args.no_master, names=args.case, coupling=args.coupling)
     if junit_path is not None:
         report.write_junit(result, junit_path)
     if args.json:

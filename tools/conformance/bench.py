@@ -1,9 +1,12 @@
 """The harness's world: the driver that clocks frames to the leg under test at chosen
 virtual times, and the monitor that records everything that comes back.
 
-One quantum at a time, as the world does (docs/node-link.md): the frames transferred at
-the boundary t go to the node in the ADVANCE ending at t + quantum; the MISO bytes of a
-transfer are the node's data register from its last DONE. The transfers go through the
+As the world does (docs/node-link.md): the frames transferred at the boundary t go to
+the node in the next ADVANCE, taken at its tick at t; the MISO bytes of a transfer are
+the node's data register from before that tick. In tight coupling every ADVANCE is one
+quantum; in windowed coupling an ADVANCE_LEG_WINDOW runs up to a window of quanta (as
+long as the case lets time run without a transfer), with the clamped joints as an
+infinite load inertia, and each quantum's torque comes back in the window's DONE. The transfers go through the
 real SPI wire (bus/spi.py), so chip-select faults (none, two) and short or long frames
 are what the wire makes of them; a second leg on another chip-select is the reference
 endpoint (firmware/protocol/slave.py), there to drive MISO against the node under test.
@@ -11,6 +14,7 @@ endpoint (firmware/protocol/slave.py), there to drive MISO against the node unde
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from mrowa.bus import nodelink
@@ -20,7 +24,7 @@ from mrowa.bus.spi import SpiWire
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.codec import Codec, FrameError
 from mrowa.firmware.protocol.slave import LegEndpoint
-from mrowa.tools.conformance.nodeproc import NodeUnderTest
+from mrowa.tools.conformance.nodeproc import NodeGone, NodeUnderTest
 from mrowa.tools.conformance.stand import ClampedLeg
 
 FRAME_PERIOD_NS = 10_000_000        # P1.5: one request per leg every 10 ms
@@ -85,7 +89,7 @@ class Sample:
 
     t_ns: int
     torque_nm: tuple[float, float, float]
-    flags: int
+    flags: int | None                 # the status flags (tight coupling's DONE_LEG only)
     miso: bytes
 
 
@@ -102,12 +106,14 @@ class Bench:
     """Driver + monitor around one node process (or an in-process stand-in with the
     same advance(AdvanceLeg) -> DoneLeg)."""
 
-    def __init__(self, node: NodeUnderTest, codec: Codec, leg: int, quantum_ns: int):
+    def __init__(self, node: NodeUnderTest, codec: Codec, leg: int, quantum_ns: int,
+                 window_ns: int | None = None):
         self.node = node
         self.codec = codec
         self.leg = leg
         self.cs = leg - 1
         self.quantum_ns = quantum_ns
+        self.window_ns = window_ns                 # None: tight coupling
         self.t_ns = 0                              # the boundary we are at
         self.stand = ClampedLeg()
         self.monitor = Monitor()
@@ -143,6 +149,12 @@ class Bench:
         """Clock one frame at the current boundary, then run one quantum (the node gets
         the frame and answers). `cs` is the chip-select addressed (default the leg's),
         `cs_mask` the ones driven low (default the addressed one)."""
+        x = self.clock(mosi, cs_mask, cs)
+        self.step()
+        return x
+
+    def clock(self, mosi: bytes, cs_mask: int | None = None, cs: int | None = None) -> Transfer:
+        """Clock one frame at the current boundary; the node gets it with the next step."""
         cs = self.cs if cs is None else cs
         mask = (1 << cs) if cs_mask is None else cs_mask
         r = self.wire.transfer(cs, mosi, self.t_ns, cs_mask=mask)
@@ -155,41 +167,69 @@ class Bench:
         self.monitor.transfers.append(x)
         if x.delivered:
             self._at_boundary.append(x)
-        self.step()
         return x
 
-    def step(self) -> Sample:
-        """One quantum: ADVANCE the node with the frames clocked at the boundary."""
-        t_end = self.t_ns + self.quantum_ns
+    def step(self, quanta: int = 1) -> Sample:
+        """`quanta` quanta (more than one only in windowed coupling): ADVANCE the node
+        with the frames clocked at the boundary."""
+        t0 = self.t_ns
+        t_end = t0 + quanta * self.quantum_ns
         q, qd, contact = self.stand.inputs()
         frames = self.remote.inbox
         deferred = self.remote.pending
         self.remote.inbox, self.remote.pending = [], []
         delivered, self._at_boundary = self._at_boundary, []
-        d = self.node.advance(nodelink.AdvanceLeg(t_end, q, qd, contact, frames))
-        for dd, v in zip(deferred, d.verdicts):
+        if self.window_ns is None:
+            if quanta != 1:
+                raise ValueError("tight coupling: one quantum an ADVANCE")
+            d = self.node.advance(nodelink.AdvanceLeg(t_end, q, qd, contact, frames))
+            verdicts = d.verdicts
+            if d.miso:
+                self.remote.miso = d.miso
+            samples = [Sample(t_end, tuple(d.torque_nm), d.flags, self.remote.miso)]
+        else:
+            d = self.node.advance_window(nodelink.AdvanceLegWindow(
+                t_end, q, qd, contact, (math.inf,) * 3, (0.0,) * 3, (0.0,) * 3,
+                [(t0, t, f) for t, f in frames]))
+            verdicts = d.verdicts
+            if len(d.torque_nm) != quanta:
+                raise NodeGone(f"DONE_LEG_WINDOW has {len(d.torque_nm)} torques for {quanta} quanta")
+            registers = list(d.registers)
+            samples = []
+            for k, torque in enumerate(d.torque_nm):
+                t_k = t0 + k * self.quantum_ns
+                while registers and registers[0][0] <= t_k:
+                    self.remote.miso = registers.pop(0)[1]
+                samples.append(Sample(t_k + self.quantum_ns, tuple(float(x) for x in torque),
+                                      None, self.remote.miso))
+            if registers:
+                raise NodeGone(f"DONE_LEG_WINDOW: a register loaded at {registers[0][0]} ns, "
+                               f"outside the window [{t0}, {t_end}) ns")
+        for dd, v in zip(deferred, verdicts):
             dd.resolve(v)
-        for x, v in zip(delivered, d.verdicts):
+        for x, v in zip(delivered, verdicts):
             x.verdict = v
-        if d.miso:
-            self.remote.miso = d.miso
         self.neighbour.poll(t_end)
         self.t_ns = t_end
-        s = Sample(t_end, tuple(d.torque_nm), d.flags, self.remote.miso)
-        self.monitor.samples.append(s)
-        return s
+        self.monitor.samples.extend(samples)
+        return samples[-1]
 
     def idle_ns(self, ns: int) -> None:
+        """Let time run: quantum by quantum, or in windows of up to window_ns."""
         end = self.t_ns + ns
         while self.t_ns < end:
-            self.step()
+            if self.window_ns is None:
+                self.step()
+            else:
+                left = -(-(end - self.t_ns) // self.quantum_ns)
+                self.step(min(left, self.window_ns // self.quantum_ns))
 
     def frame(self, mosi: bytes, cs_mask: int | None = None, cs: int | None = None,
               period_ns: int = FRAME_PERIOD_NS) -> Transfer:
-        """A transfer, then the rest of the frame period with no traffic."""
-        t0 = self.t_ns
-        x = self.transfer(mosi, cs_mask, cs)
-        self.idle_ns(t0 + period_ns - self.t_ns)
+        """A transfer, then the rest of the frame period with no traffic (in windowed
+        coupling the frame and the quiet that follows go in one window)."""
+        x = self.clock(mosi, cs_mask, cs)
+        self.idle_ns(period_ns)
         return x
 
     def send(self, cmd: C.Command, **kw) -> Transfer:

@@ -139,6 +139,20 @@ class NodeUnderTest:
             raise NodeGone(f"DONE_LEG has {len(d.verdicts)} verdicts for {len(a.frames)} frames")
         return d
 
+    def advance_window(self, a: nodelink.AdvanceLegWindow) -> nodelink.DoneLegWindow:
+        """Windowed coupling: ADVANCE_LEG_WINDOW out, DONE_LEG_WINDOW back."""
+        try:
+            self.sock.send(nodelink.pack_advance_leg_window(a))
+        except OSError as e:
+            raise NodeGone(f"link error: {e}") from None
+        try:
+            d = nodelink.unpack_done_leg_window(self._recv())
+        except nodelink.LinkError as e:
+            raise NodeGone(f"bad DONE_LEG_WINDOW: {e}") from None
+        if len(d.verdicts) != len(a.frames):
+            raise NodeGone(f"DONE_LEG_WINDOW has {len(d.verdicts)} verdicts for {len(a.frames)} frames")
+        return d
+
     def _kill(self) -> None:
         if self.proc.poll() is None:
             self.proc.kill()          # our own child, by its handle
@@ -172,6 +186,10 @@ class LocalNode:
 
     def advance(self, a: nodelink.AdvanceLeg) -> nodelink.DoneLeg:
         return nodelink.unpack_done_leg(self.proc.on_advance(nodelink.pack_advance_leg(a)))
+
+    def advance_window(self, a: nodelink.AdvanceLegWindow) -> nodelink.DoneLegWindow:
+        return nodelink.unpack_done_leg_window(
+            self.proc.on_advance(nodelink.pack_advance_leg_window(a)))
 
     def close(self) -> None:
         pass

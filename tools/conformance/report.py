@@ -38,13 +38,13 @@ def table(r: SuiteResult) -> str:
     lines.append("clauses not covered: " + "; ".join(
         f"{c} ({NOT_A_NODE_CLAUSE.get(c, 'no case yet')})" for c in missing))
     lines.append(f"{n_pass}/{len(r.cases)} cases passed; node: {r.node} (leg {r.leg}); "
-                 f"seed {r.seed}; {r.processes} node start(s); {r.wall_s:.1f} s wall")
+                 f"seed {r.seed}; {r.coupling} coupling; {r.processes} node start(s); {r.wall_s:.1f} s wall")
     return "\n".join(lines)
 
 
 def to_json(r: SuiteResult) -> dict:
     covered, missing = coverage()
-    return {"passed": r.passed, "seed": r.seed, "node": r.node, "leg": r.leg,
+    return {"passed": r.passed, "seed": r.seed, "node": r.node, "leg": r.leg, "coupling": r.coupling,
             "wall_s": round(r.wall_s, 3), "node_starts": r.processes,
             "clauses_covered": covered, "clauses_not_covered": missing,
             "cases": [{"clause": c.clause, "case": c.name, "side": c.side, "title": c.title,
@@ -59,7 +59,7 @@ def junit(r: SuiteResult) -> ET.ElementTree:
                        failures=str(failures), errors="0", skipped="0",
                        time=f"{r.wall_s:.3f}")
     props = ET.SubElement(suite, "properties")
-    for k, v in (("seed", r.seed), ("node", r.node), ("leg", r.leg)):
+    for k, v in (("seed", r.seed), ("node", r.node), ("leg", r.leg), ("coupling", r.coupling)):
         ET.SubElement(props, "property", name=k, value=str(v))
     for c in r.cases:
         tc = ET.SubElement(suite, "testcase", classname=c.clause, name=c.name,

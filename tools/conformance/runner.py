@@ -16,6 +16,8 @@ from mrowa.tools.conformance.nodeproc import DEFAULT_COMMAND, NodeGone, NodeUnde
 from mrowa.tools.conformance.scoreboard import Scoreboard
 
 QUANTUM_NS = 1_000_000
+WINDOW_NS = 10_000_000          # windowed coupling: the cluster's default window (one frame period)
+COUPLINGS = ("windowed", "tight")
 
 
 @dataclass
@@ -43,6 +45,7 @@ class SuiteResult:
     cases: list[CaseResult]
     wall_s: float
     processes: int
+    coupling: str = "windowed"
 
     @property
     def passed(self) -> bool:
@@ -50,9 +53,12 @@ class SuiteResult:
 
 
 def run_leg(command: str = DEFAULT_COMMAND, *, leg: int = 1, seed: int = 1,
-            names: list[str] | None = None, node_factory=None) -> tuple[list[CaseResult], int]:
-    """The leg cases (all, or those named) against COMMAND. `node_factory(leg, config)`
-    replaces process start-up (the harness's own tests use an in-process node)."""
+            names: list[str] | None = None, node_factory=None,
+            coupling: str = "windowed") -> tuple[list[CaseResult], int]:
+    """The leg cases (all, or those named) against COMMAND, over the node link in either
+    coupling (docs/node-link.md). `node_factory(leg, config)` replaces process start-up
+    (the harness's own tests use an in-process node)."""
+    window = WINDOW_NS if coupling == "windowed" else None
     cases = [c for c in leg_cases.CASES if names is None or c.name in names]
     codec = Codec()
     results: list[CaseResult] = []
@@ -77,7 +83,7 @@ def run_leg(command: str = DEFAULT_COMMAND, *, leg: int = 1, seed: int = 1,
                         node = (node_factory(leg, config) if node_factory else
                                 NodeUnderTest(command, leg, config, QUANTUM_NS, codec.frame_len, work))
                         started += 1
-                        bench = Bench(node, codec, leg, QUANTUM_NS)
+                        bench = Bench(node, codec, leg, QUANTUM_NS, window)
                         if not c.fresh:
                             bench.step()          # the node loads its first response
                     t0 = bench.t_ns
@@ -111,12 +117,14 @@ def run_master(seed: int = 1, names: list[str] | None = None) -> list[CaseResult
 
 
 def run_all(command: str | None = None, *, leg: int = 1, seed: int = 1,
-            master: bool = True, names: list[str] | None = None, node_factory=None) -> SuiteResult:
+            master: bool = True, names: list[str] | None = None, node_factory=None,
+            coupling: str = "windowed") -> SuiteResult:
     wall0 = time.monotonic()
     cmd = command or DEFAULT_COMMAND
-    legs, started = run_leg(cmd, leg=leg, seed=seed, names=names, node_factory=node_factory)
+    legs, started = run_leg(cmd, leg=leg, seed=seed, names=names, node_factory=node_factory,
+                            coupling=coupling)
     ms = run_master(seed, names) if master else []
-    return SuiteResult(seed, cmd, leg, legs + ms, time.monotonic() - wall0, started)
+    return SuiteResult(seed, cmd, leg, legs + ms, time.monotonic() - wall0, started, coupling)
 
 
 def all_case_ids() -> list[tuple[str, str]]:
