@@ -35,8 +35,9 @@ _WELCOME = struct.Struct("<qq")          # quantum_ns, t0_ns
 _ADV_LEG = struct.Struct("<q3d3dBB")     # t_end_ns, q, qd, contact, n_frames
 _FRAME_IN = struct.Struct("<qH")         # t_ns, length   (then the bytes)
 _DONE_LEG = struct.Struct("<3d3dHB")     # torque, q_ref, flags, n_verdicts
-_ADV_WIN = struct.Struct("<q3d3dB3d3d3dH")   # t_end_ns, q, qd, contact, load inertia,
-                                             # load torque, its rate, n_frames
+_ADV_WIN = struct.Struct("<q3d3dB3d3d3dd3ddH")  # t_end_ns, q, qd, contact, load inertia,
+                                         # load torque, its rate, foot clearance, its
+                                         # gradient in q, its rate from the body, n_frames
 _FRAME_WIN = struct.Struct("<qqH")       # take_ns, t_ns, length   (then the bytes)
 _DONE_WIN = struct.Struct("<3dHHB")      # q_ref, n_torques, n_verdicts, n_registers
 _REGISTER = struct.Struct("<qH")         # t_ns the register was loaded, length
@@ -273,13 +274,18 @@ class AdvanceLegWindow:
     load_inertia_kg_m2: tuple[float, float, float]   # what the rest of the robot adds (inf: clamped)
     load_nm: tuple[float, float, float]              # the load torque at the window's start ...
     load_rate_nm_s: tuple[float, float, float]       # ... and how it changes over the window
+    clearance_m: float                               # the foot above the ground below it ...
+    clearance_per_rad: tuple[float, float, float]    # ... how the leg's joints move it (m/rad)
+    clearance_rate_m_s: float                        # ... and how the body does, joints held
     frames: list[tuple[int, int, bytes]] = field(default_factory=list)   # (take_ns, t_ns, MOSI)
 
 
 def pack_advance_leg_window(a: AdvanceLegWindow) -> bytes:
     parts = [_header(ADVANCE_LEG_WINDOW),
              _ADV_WIN.pack(a.t_end_ns, *a.q_rad, *a.qd_rad_s, 1 if a.foot_contact else 0,
-                           *a.load_inertia_kg_m2, *a.load_nm, *a.load_rate_nm_s, len(a.frames))]
+                           *a.load_inertia_kg_m2, *a.load_nm, *a.load_rate_nm_s,
+                           a.clearance_m, *a.clearance_per_rad, a.clearance_rate_m_s,
+                           len(a.frames))]
     for take_ns, t_ns, frame in a.frames:
         parts.append(_FRAME_WIN.pack(take_ns, t_ns, len(frame)))
         parts.append(frame)
@@ -293,12 +299,13 @@ def unpack_advance_leg_window(data: bytes) -> AdvanceLegWindow:
     except struct.error as e:
         raise LinkError(f"ADVANCE_LEG_WINDOW: {e}") from None
     off += _ADV_WIN.size
-    frames, off = _frames(data, off, v[17], _FRAME_WIN, "ADVANCE_LEG_WINDOW")
+    frames, off = _frames(data, off, v[22], _FRAME_WIN, "ADVANCE_LEG_WINDOW")
     if off != len(data):
         raise LinkError(f"ADVANCE_LEG_WINDOW: {len(data) - off} trailing bytes")
     if v[7] > 1:
         raise LinkError(f"ADVANCE_LEG_WINDOW: foot switch {v[7]}, expected 0 or 1")
-    return AdvanceLegWindow(v[0], v[1:4], v[4:7], bool(v[7]), v[8:11], v[11:14], v[14:17], frames)
+    return AdvanceLegWindow(v[0], v[1:4], v[4:7], bool(v[7]), v[8:11], v[11:14], v[14:17],
+                            v[17], v[18:21], v[21], frames)
 
 
 @dataclass

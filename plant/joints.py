@@ -17,6 +17,17 @@ damping implicit, then the friction as a hard Coulomb constraint (the joint stic
 what drives it is within the friction), then the angle from the new velocity. Driven
 with the world's own load every timestep, this reproduces the world's joint motion
 (tests/test_leg_joints.py). J_load = inf is a clamped joint: it keeps its velocity.
+
+The foot switch follows the same motion: the world gives the foot's clearance above the
+ground h0, its gradient in the leg's joints and its rate from the body's own motion, so
+the leg predicts h = h0 + ∂h/∂q·(q − q0) + ḣ_body·(t − t0) as its joints move. The
+switch, closed or open at the window's start as the world saw it, closes when h falls
+below the ground (or below h0, for a foot already touching unloaded): a landing, which
+the prediction places to the tick. It opens when the foot rises OPEN_M above where it
+stood: a foot mostly unloads before it moves, which the world's next window reports; the
+margin is above what the prediction drifts in stance (0.37 mm at most in 10 ms windows
+on the flat walk). Without the prediction the firmware would see a touchdown up to a
+window late, which moves the master's touchdown-gated lifts (docs/node-link.md).
 """
 
 from __future__ import annotations
@@ -24,11 +35,13 @@ from __future__ import annotations
 import math
 
 JOINTS = 3
+OPEN_M = 5e-4          # a standing foot's switch opens when it rises this much (0.5 mm)
 
 
 class LegJoints:
     __slots__ = ("gear_inertia", "damping", "friction", "q", "qd", "_inertia", "_load",
-                 "_rate", "_t0_ns")
+                 "_rate", "_t0_ns", "_q0", "_grad", "_contact", "_switch_at", "_body_rate",
+                 "_since_s")
 
     def __init__(self, gear_inertia_kg_m2: float, damping_nm_s_rad: float, friction_nm: float):
         for name, v in (("gear_inertia_kg_m2", gear_inertia_kg_m2),
@@ -44,18 +57,40 @@ class LegJoints:
         self._load = [0.0] * JOINTS
         self._rate = [0.0] * JOINTS
         self._t0_ns = 0
+        self._q0 = [0.0] * JOINTS
+        self._grad = [0.0] * JOINTS
+        self._contact = False
+        self._switch_at = 0.0            # the clearance (m, less h0) at which the switch changes
+        self._body_rate = 0.0            # m/s, the clearance's change with the joints held
+        self._since_s = 0.0              # time into the window of the joints' state
 
     @classmethod
     def from_model(cls, params) -> "LegJoints":
         """From plant.model.ModelParams: the gearbox the world's joints have."""
         return cls(params.armature_kg_m2, params.gear_damping_nm_s_rad, params.gear_friction_nm)
 
-    def start(self, t0_ns: int, q, qd, load_inertia, load_nm, load_rate_nm_s) -> None:
-        """A window begins at t0_ns from the world's joint state, with its load."""
+    def start(self, t0_ns: int, q, qd, load_inertia, load_nm, load_rate_nm_s,
+              contact: bool = False, clearance_m: float = 0.0, clearance_per_rad=(0.0, 0.0, 0.0),
+              clearance_rate_m_s: float = 0.0) -> None:
+        """A window begins at t0_ns from the world's joint state, with its load and the
+        foot switch as the world had it."""
         self._t0_ns = t0_ns
+        if not (math.isfinite(clearance_m) and math.isfinite(clearance_rate_m_s)):
+            raise ValueError(f"foot clearance {clearance_m!r} m, rate {clearance_rate_m_s!r} m/s "
+                             f"(must be finite)")
+        self._contact = bool(contact)
+        # the change of clearance at which the switch changes (relative to h0)
+        at = max(clearance_m, 0.0) + OPEN_M if contact else min(clearance_m, 0.0)
+        self._switch_at = at - clearance_m
+        self._body_rate = float(clearance_rate_m_s)
+        self._since_s = 0.0
         for j in range(JOINTS):
-            self.q[j] = float(q[j])
+            self.q[j] = self._q0[j] = float(q[j])
             self.qd[j] = float(qd[j])
+            g = float(clearance_per_rad[j])
+            if not math.isfinite(g):
+                raise ValueError(f"joint {j + 1}: clearance gradient {g!r} m/rad (must be finite)")
+            self._grad[j] = g
             li = float(load_inertia[j])
             if not li >= 0.0:                       # NaN or negative: not an inertia
                 raise ValueError(f"joint {j + 1}: load inertia {li!r} kg·m² (must be >= 0)")
@@ -63,10 +98,20 @@ class LegJoints:
             self._load[j] = float(load_nm[j])
             self._rate[j] = float(load_rate_nm_s[j])
 
+    def contact(self) -> bool:
+        """The foot switch's mechanical state for the joints as they are now."""
+        q, q0, g = self.q, self._q0, self._grad
+        dh = (g[0] * (q[0] - q0[0]) + g[1] * (q[1] - q0[1]) + g[2] * (q[2] - q0[2])
+              + self._body_rate * self._since_s)
+        if self._contact:
+            return dh <= self._switch_at
+        return dh < self._switch_at
+
     def step(self, torque_nm, t_ns: int, dt_ns: int) -> None:
         """Integrate over [t_ns, t_ns + dt_ns) with the motors' mean torques then."""
         h = dt_ns * 1e-9
         since = (t_ns - self._t0_ns) * 1e-9
+        self._since_s = since + h
         b = self.damping
         for j in range(JOINTS):
             inertia = self._inertia[j]

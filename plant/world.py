@@ -252,6 +252,7 @@ class World:
         self._leg_dofs = dofs
         self._m_diag = (m.M_rowadr + m.M_rownnz - 1)[dofs]
         self._armature = m.dof_armature[dofs].copy()
+        self._jac = np.zeros((3, m.nv))
         self._q = np.zeros((LEGS, JOINTS))
         self._qd = np.zeros((LEGS, JOINTS))
         self._contact = np.zeros(LEGS, dtype=bool)
@@ -355,6 +356,28 @@ class World:
         torque = (m_jj * d.qacc[dofs] - d.qfrc_actuator[dofs] - d.qfrc_damper[dofs]
                   - d.efc_force[:LEGS * JOINTS])
         return (m_jj - self._armature).reshape(LEGS, JOINTS), torque.reshape(LEGS, JOINTS)
+
+    def foot_clearance(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each foot's height above the ground below it, how its own leg's joints move
+        it, and how the body does (the windowed coupling's foot-switch rule,
+        docs/node-link.md): (clearance (6,) m, the sphere's lowest point above the exact
+        terrain under its centre; d clearance / dq (6, 3) m/rad, the foot's vertical
+        Jacobian in its leg's joints; the clearance's rate with the joints held (6,)
+        m/s, the body's motion at the foot)."""
+        self._positions()
+        m, d = self.model, self.data
+        feet = d.site_xpos[self._foot_sites] * 1e3
+        clearance = (feet[:, 2] - self.params.foot_radius_mm
+                     - self.terrain.height_mm(feet[:, 0], feet[:, 1])) * 1e-3
+        jac = self._jac
+        grad = np.empty((LEGS, JOINTS))
+        body_rate = np.empty(LEGS)
+        body_qvel = d.qvel[:_FREE_QVEL]
+        for i, site in enumerate(self._foot_sites):
+            mujoco.mj_jacSite(m, d, jac, None, int(site))
+            grad[i] = jac[2, _FREE_QVEL + 3 * i:_FREE_QVEL + 3 * i + 3]
+            body_rate[i] = jac[2, :_FREE_QVEL] @ body_qvel
+        return clearance, grad, body_rate
 
     def step(self, drives: list[LegDrive]) -> list[LegState]:
         """One quantum with one LegDrive per leg (legs 1..6 in order)."""

@@ -8,7 +8,7 @@ from mrowa.bus import nodelink
 from mrowa.cluster.leg_node import LegProcess
 from mrowa.cluster.master_node import MasterNode, build
 from mrowa.cluster.options import RunOptions
-from mrowa.cluster.world_node import lockstep
+from mrowa.cluster.worldloop import WorldLoop
 
 
 class LocalLink:
@@ -35,10 +35,16 @@ class LocalLink:
         pass
 
 
-def run(opts: RunOptions, progress=lambda t, total: None, legs_alive=None) -> dict:
+def loop(opts: RunOptions, progress=lambda t, total: None) -> WorldLoop:
+    """The run, set up and not yet run: `.run()` gives the summary, and `.stats` keeps
+    what was sampled on the way (the ground truth and joint angles at the gait ticks)."""
     master = MasterNode(build(opts))
     links = {}
     for leg in range(1, 7):
         p = LegProcess(leg, opts)
         links[leg] = (LocalLink(p.on_welcome, p.on_advance), 0)
-    return lockstep(opts, LocalLink(master.on_welcome, master.on_advance), links, progress)
+    return WorldLoop(opts, LocalLink(master.on_welcome, master.on_advance), links, progress)
+
+
+def run(opts: RunOptions, progress=lambda t, total: None) -> dict:
+    return loop(opts, progress).run()

@@ -73,7 +73,8 @@ class LegProcess:
     def on_window(self, msg: bytes) -> bytes:
         """One window, quantum by quantum as on_advance runs one: the frames taken at
         their tick, the watchdog polled, the firmware and board run against the leg's
-        own joints, which then move with the quantum's torques against the load."""
+        own joints and foot switch, then the joints move with the quantum's torques
+        against the load (plant/joints.py)."""
         a = nodelink.unpack_advance_leg_window(msg)
         t, quantum = self._t_ns, self._quantum_ns
         if (a.t_end_ns - t) % quantum or a.t_end_ns <= t:
@@ -87,13 +88,16 @@ class LegProcess:
                                          f"not a tick of the window in order")
         joints = self.joints
         try:
-            joints.start(t, a.q_rad, a.qd_rad_s, a.load_inertia_kg_m2, a.load_nm, a.load_rate_nm_s)
+            joints.start(t, a.q_rad, a.qd_rad_s, a.load_inertia_kg_m2, a.load_nm, a.load_rate_nm_s,
+                         a.foot_contact, a.clearance_m, a.clearance_per_rad, a.clearance_rate_m_s)
         except ValueError as e:
             raise nodelink.LinkError(f"ADVANCE_LEG_WINDOW: {e}") from None
         slave, node, st = self.slave, self.node, self._state
-        st.foot_contact = a.foot_contact
         st.q_rad, st.qd_rad_s = joints.q, joints.qd
         verdicts, torques, registers = [], [], []
+        # the switch a tick sees, as the world's touch sensor has it: from the timestep
+        # before (docs/world.md); the window's first tick sees the world's own
+        contact = a.foot_contact
         i = 0
         while t < a.t_end_ns:
             while i < len(frames) and frames[i][0] == t:
@@ -104,6 +108,8 @@ class LegProcess:
             if miso is not self._sent_miso:
                 registers.append((t, miso))
                 self._sent_miso = miso
+            st.foot_contact = contact
+            contact = joints.contact()
             torque = node.advance(t + quantum, st).torque_nm
             torques.append(torque)
             joints.step(torque, t, quantum)

@@ -413,6 +413,8 @@ class WorldLoop:
         q, qd, contact = world.current_arrays()
         q_rows, qd_rows = q.tolist(), qd.tolist()
         load = self.load
+        if load is not None:
+            clearance, per_rad, body_rate = world.foot_clearance()
         for i, leg in self.legs.items():
             if not leg.alive:
                 continue
@@ -424,7 +426,8 @@ class WorldLoop:
                 msg = nodelink.pack_advance_leg_window(nodelink.AdvanceLegWindow(
                     t1, q_rows[i - 1], qd_rows[i - 1], bool(contact[i - 1]),
                     load.inertia[i - 1].tolist(), load.torque[i - 1].tolist(),
-                    load.rate[i - 1].tolist(), leg.inbox))
+                    load.rate[i - 1].tolist(), float(clearance[i - 1]), per_rad[i - 1].tolist(),
+                    float(body_rate[i - 1]), leg.inbox))
             leg.waiting, leg.pending, leg.inbox = leg.pending, [], []
             try:
                 leg.sock.send(msg)

@@ -28,6 +28,7 @@ from mrowa.tools.conformance.nodeproc import NodeGone, NodeUnderTest
 from mrowa.tools.conformance.stand import ClampedLeg
 
 FRAME_PERIOD_NS = 10_000_000        # P1.5: one request per leg every 10 ms
+CLEAR_M = 0.05                      # windowed: the clamped foot's height off the bench when up
 
 
 class _Verdict:
@@ -190,7 +191,7 @@ class Bench:
         else:
             d = self.node.advance_window(nodelink.AdvanceLegWindow(
                 t_end, q, qd, contact, (math.inf,) * 3, (0.0,) * 3, (0.0,) * 3,
-                [(t0, t, f) for t, f in frames]))
+                0.0 if contact else CLEAR_M, (0.0,) * 3, 0.0, [(t0, t, f) for t, f in frames]))
             verdicts = d.verdicts
             if len(d.torque_nm) != quanta:
                 raise NodeGone(f"DONE_LEG_WINDOW has {len(d.torque_nm)} torques for {quanta} quanta")
