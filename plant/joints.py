@@ -12,11 +12,13 @@ links' inertia, gravity, the support spring, the feet's contacts, the body's mot
 comes from the world as the load: an inertia J_load and a torque τ_load(t) = τ0 + τ'·(t − t0)
 over the window (the coupling rule, docs/node-link.md).
 
-One step per quantum, semi-implicit as MuJoCo's implicitfast steps the world: the
-damping implicit, then the friction as a hard Coulomb constraint (the joint sticks when
-what drives it is within the friction), then the angle from the new velocity. Driven
-with the world's own load every timestep, this reproduces the world's joint motion
-(tests/test_leg_joints.py). J_load = inf is a clamped joint: it keeps its velocity.
+One step per quantum, as MuJoCo's implicitfast steps the world: the friction as MuJoCo's
+soft frictionloss constraint (within the friction it takes a share d of what would
+accelerate the joint and damps it at rate B, so a "stuck" joint creeps; beyond, it is the
+Coulomb friction), the damping implicit, then the angle from the new velocity. Driven
+with the world's own load every timestep this reproduces the world's joint velocities to
+1e-4 rad/s; a hard Coulomb stick would be 0.07 rad/s off (tests/test_leg_joints.py).
+J_load = inf is a clamped joint: it keeps its velocity.
 
 The foot switch follows the same motion: the world gives the foot's clearance above the
 ground h0, its gradient in the leg's joints and its rate from the body's own motion, so
@@ -35,6 +37,11 @@ from __future__ import annotations
 import math
 
 JOINTS = 3
+# MuJoCo's frictionloss softness at its defaults, which plant/model.py keeps: solimp d
+# = 0.9 (the constraint takes 90 % of what would move a stuck joint), solref time
+# constant 0.02 s, critically damped: B = 2 / (d_max · timeconst) with d_max 0.95
+FRICTION_IMPEDANCE = 0.9
+FRICTION_DAMPING_S = 2.0 / (0.95 * 0.02)
 OPEN_M = 5e-4          # a standing foot's switch opens when it rises this much (0.5 mm)
 
 
@@ -112,22 +119,19 @@ class LegJoints:
         h = dt_ns * 1e-9
         since = (t_ns - self._t0_ns) * 1e-9
         self._since_s = since + h
-        b = self.damping
+        b, limit = self.damping, self.friction
         for j in range(JOINTS):
             inertia = self._inertia[j]
             if inertia == math.inf:                 # clamped: nothing moves it
                 self.q[j] += h * self.qd[j]
                 continue
             v = self.qd[j]
-            m = inertia + h * b
             drive = float(torque_nm[j]) + self._load[j] + self._rate[j] * since - b * v
-            free = v + h * drive / m               # the velocity without the friction
-            grip = h * self.friction / m            # what the friction can take off it
-            if free > grip:
-                v = free - grip
-            elif free < -grip:
-                v = free + grip
-            else:
-                v = 0.0                             # stuck
+            f = -FRICTION_IMPEDANCE * (drive + inertia * FRICTION_DAMPING_S * v)
+            if f > limit:
+                f = limit
+            elif f < -limit:
+                f = -limit
+            v += h * (drive + f) / (inertia + h * b)
             self.qd[j] = v
             self.q[j] += h * v

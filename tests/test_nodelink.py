@@ -1,0 +1,80 @@
+"""The node link's windowed messages (docs/node-link.md): what is packed is what is read
+back, and a malformed message is a LinkError, never a half-read one."""
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mrowa.bus import nodelink as nl
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+triple = st.tuples(finite, finite, finite)
+frame = st.binary(min_size=0, max_size=40)
+ns = st.integers(0, 2**62)
+
+
+@st.composite
+def advances(draw):
+    frames = draw(st.lists(st.tuples(ns, ns, frame), max_size=8))
+    inertia = draw(st.tuples(*[st.one_of(st.just(math.inf), st.floats(0, 1))] * 3))
+    return nl.AdvanceLegWindow(draw(ns), draw(triple), draw(triple), draw(st.booleans()),
+                               inertia, draw(triple), draw(triple), draw(finite), draw(triple),
+                               draw(finite), frames)
+
+
+@st.composite
+def dones(draw):
+    n = draw(st.integers(0, 30))
+    torque = [draw(triple) for _ in range(n)]
+    return nl.DoneLegWindow(torque, draw(triple), draw(st.lists(st.booleans(), max_size=8)),
+                            draw(st.lists(st.tuples(ns, frame), max_size=5)))
+
+
+@given(advances())
+@settings(max_examples=200)
+def test_advance_leg_window_round_trips(a):
+    b = nl.unpack_advance_leg_window(nl.pack_advance_leg_window(a))
+    assert b == a
+
+
+@given(dones())
+@settings(max_examples=200)
+def test_done_leg_window_round_trips(d):
+    e = nl.unpack_done_leg_window(nl.pack_done_leg_window(d))
+    assert [tuple(r) for r in e.torque_nm.tolist()] == [tuple(r) for r in d.torque_nm]
+    assert (e.q_ref_rad, e.verdicts, e.registers) == (tuple(d.q_ref_rad), d.verdicts, d.registers)
+
+
+@given(advances(), st.data())
+@settings(max_examples=100)
+def test_a_cut_or_padded_advance_is_a_link_error(a, data):
+    msg = nl.pack_advance_leg_window(a)
+    cut = data.draw(st.integers(0, len(msg) - 1))
+    with pytest.raises(nl.LinkError):
+        nl.unpack_advance_leg_window(msg[:cut])
+    with pytest.raises(nl.LinkError):
+        nl.unpack_advance_leg_window(msg + b"\0")
+
+
+@given(dones(), st.data())
+@settings(max_examples=100)
+def test_a_cut_or_padded_done_is_a_link_error(d, data):
+    msg = nl.pack_done_leg_window(d)
+    cut = data.draw(st.integers(0, len(msg) - 1))
+    with pytest.raises(nl.LinkError):
+        nl.unpack_done_leg_window(msg[:cut])
+    with pytest.raises(nl.LinkError):
+        nl.unpack_done_leg_window(msg + b"\0")
+
+
+def test_a_foot_switch_other_than_0_or_1_and_another_type_are_link_errors():
+    a = nl.AdvanceLegWindow(1, (0,) * 3, (0,) * 3, False, (0,) * 3, (0,) * 3, (0,) * 3, 0.0,
+                            (0,) * 3, 0.0)
+    msg = bytearray(nl.pack_advance_leg_window(a))
+    msg[4 + 8 + 48] = 2                                  # the foot switch byte
+    with pytest.raises(nl.LinkError, match="foot switch"):
+        nl.unpack_advance_leg_window(bytes(msg))
+    with pytest.raises(nl.LinkError, match="expected message type"):
+        nl.unpack_done_leg_window(nl.pack_advance_leg_window(a))
