@@ -320,7 +320,7 @@ def pack_done_leg_window(d: DoneLegWindow) -> bytes:
     n = len(d.torque_nm)
     parts = [_header(DONE_LEG_WINDOW),
              _DONE_WIN.pack(*d.q_ref_rad, n, len(d.verdicts), len(d.registers)),
-             struct.pack(f"<{3 * n}d", *(float(x) for row in d.torque_nm for x in row)),
+             np.asarray(d.torque_nm, dtype="<f8").reshape(n, 3).tobytes(),
              bytes(1 if v else 0 for v in d.verdicts)]
     for t_ns, frame in d.registers:
         parts.append(_REGISTER.pack(t_ns, len(frame)))

@@ -42,7 +42,7 @@ class GaitConfig:
 
 COUPLINGS = ("windowed", "tight")
 LOAD_RULES = ("hold", "mean", "extrapolate")
-DEFAULT_WINDOW_NS = 10_000_000
+DEFAULT_WINDOW_NS = 5_000_000
 
 
 @dataclass(frozen=True)

@@ -158,10 +158,15 @@ class LegNode:
     def advance(self, t_end_ns: int, state: LegState) -> LegDrive:
         """Run firmware and electronics from the present to t_end_ns against the joint
         state `state` (frozen over the quantum); the torques for the next quantum."""
+        return LegDrive(np.array(self.advance_nm(t_end_ns, state.q_rad, state.qd_rad_s,
+                                                 state.foot_contact)))
+
+    def advance_nm(self, t_end_ns: int, q_rad, qd_rad_s, foot_contact: bool) -> tuple[float, float, float]:
+        """advance() without the objects: the three joint torques (N·m) as floats."""
         t0 = self.t_ns
         t_end_ns = _time_ns(t_end_ns, t0)
         board = self.board
-        board.set_mechanics(state.q_rad, state.qd_rad_s, state.foot_contact)
+        board.set_mechanics(q_rad, qd_rad_s, foot_contact)
         charge = board.charge
         for j in range(JOINTS):
             charge[j] = 0.0
@@ -178,7 +183,7 @@ class LegNode:
         self.next_tick_ns = tick
         self.t_ns = t_end_ns
         scale = self._k / ((t_end_ns - t0) * 1e-9)
-        return LegDrive(np.array([charge[0] * scale, charge[1] * scale, charge[2] * scale]))
+        return charge[0] * scale, charge[1] * scale, charge[2] * scale
 
     # the command interface and status, passed through for the protocol endpoint
     def command(self, cmd):

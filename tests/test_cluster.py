@@ -45,19 +45,19 @@ def short_walk(tmp_path_factory):
 
 
 def test_same_seed_same_digest_and_another_seed_another_with_faults(short_walk):
+    """Windowed coupling, the default (tight coupling: the twin's test below, and a 1 ms
+    window is the tight run)."""
     a = mrowa_run(short_walk, "--seed", "7", "--ber", "1e-3")
     b = mrowa_run(short_walk, "--seed", "7", "--ber", "1e-3")
     c = mrowa_run(short_walk, "--seed", "8", "--ber", "1e-3")
-    clean1 = mrowa_run(short_walk, "--seed", "7")
-    clean2 = mrowa_run(short_walk, "--seed", "7")
-    for code, res, err in (a, b, c, clean1, clean2):
+    for code, res, err in (a, b, c):
         assert res is not None, err
+        assert res["coupling"] == "windowed" and res["window_ns"] == 5_000_000
     assert a[1]["digest"] == b[1]["digest"]
-    assert clean1[1]["digest"] == clean2[1]["digest"]
     assert c[1]["digest"] != a[1]["digest"]
     assert a[1]["ledger"]["totals"]["corrupted_rejected"] > 0
     # the IMU on CS6 is in every one of them, its transfers in the digest (issue 14)
-    assert all(r[1]["ledger"]["imu"]["miso"]["frames"] > 0 for r in (a, b, c, clean1, clean2))
+    assert all(r[1]["ledger"]["imu"]["miso"]["frames"] > 0 for r in (a, b, c))
     assert a[1]["ledger"]["imu"]["miso"]["corrupted_rejected"] > 0
 
 
@@ -84,7 +84,6 @@ def test_summary_fields_and_ledger_invariant(short_walk):
     assert sum(phases.values()) <= r["world_wall_s"] / (r["sim_s"] / 1e-3) * 1e6   # 1 ms quanta
 
 
-@pytest.mark.slow
 def test_flat_walk_distance_within_10_percent(tmp_path):
     sc = scenario(tmp_path, "flat", 25.0, "[[commands]]\nat_s = 0.2\nwalk_mm = 600.0\n")
     code, r, err = mrowa_run(sc)
@@ -120,7 +119,6 @@ def test_flat_walk_in_the_wave_gait_keeps_five_feet_down(tmp_path):
     assert down.min() >= 4 and (down >= 5).mean() > 0.95, np.bincount(down)
 
 
-@pytest.mark.slow
 def test_turn_90_degrees_within_10(tmp_path):
     sc = scenario(tmp_path, "turn", 20.0, "[[commands]]\nat_s = 0.2\nturn_deg = 90.0\n")
     code, r, err = mrowa_run(sc)
@@ -135,7 +133,6 @@ def default_course(tmp_path_factory):
     return (*mrowa_run("--out", str(out)), out)
 
 
-@pytest.mark.slow
 def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
     code, r, err, tmp_path = default_course
     assert code == 0, err
@@ -325,29 +322,55 @@ def test_kill_9_of_the_launcher_leaves_no_process_and_no_file(tmp_path):
     assert list(tmp.iterdir()) == []
 
 
-def test_the_in_process_twin_gives_the_same_run_bit_for_bit(short_walk):
+@pytest.mark.parametrize("coupling", ["windowed", "tight"])
+def test_the_in_process_twin_gives_the_same_run_bit_for_bit(short_walk, coupling):
     from mrowa.cluster import inprocess
     from mrowa.cluster.options import RunOptions
-    code, r, err = mrowa_run(short_walk, "--seed", "11", "--ber", "1e-3", "--duration", "2")
-    twin = inprocess.run(RunOptions(scenario_path=short_walk, seed=11, ber=1e-3, duration_s=2.0))
+    code, r, err = mrowa_run(short_walk, "--seed", "11", "--ber", "1e-3", "--duration", "2",
+                             "--coupling", coupling)
+    twin = inprocess.run(RunOptions(scenario_path=short_walk, seed=11, ber=1e-3, duration_s=2.0,
+                                    coupling=coupling))
     assert r is not None, err
     assert twin["digest"] == r["digest"]
     assert twin["ledger"] == r["ledger"]
 
 
+def test_a_1_ms_window_is_the_tight_run_bit_for_bit(tmp_path):
+    """Windowed coupling over one quantum is tight coupling: the legs' own joints start
+    every window from the world's state and their first quantum is all there is; the
+    frames, their ticks and MISO, the master a window ahead: the same run, faults and
+    all. So what windowed coupling changes is the window, nothing else."""
+    from mrowa.cluster import inprocess
+    from mrowa.cluster.options import RunOptions
+    sc = tmp_path / "w1.toml"
+    sc.write_text("[cluster]\nwindow_ms = 1\n")
+    runs = [inprocess.run(RunOptions(scenario_path=str(sc), seed=3, ber=1e-3, duration_s=2.0,
+                                     coupling=c)) for c in ("tight", "windowed")]
+    assert runs[0]["digest"] == runs[1]["digest"] and runs[0]["ledger"] == runs[1]["ledger"]
+    assert runs[0]["ledger"]["totals"]["corrupted_rejected"] > 0
+    assert [r["window_ns"] for r in runs] == [1_000_000, 1_000_000]
+
+
 def test_bad_run_arguments_exit_2_naming_them(tmp_path):
     for args, name in ((["--crc", "CRC-99/NOPE"], "--crc"), (["--ber", "0.7"], "--ber"),
                        (["--duration", "-1"], "--duration"), (["/nonexistent.toml"], "SCENARIO"),
-                       (["--vcd"], "--vcd")):
+                       (["--vcd"], "--vcd"), (["--coupling", "loose"], "--coupling")):
         p = subprocess.run([sys.executable, "-m", "mrowa", "run", *args], capture_output=True,
                            text=True, timeout=60)
         assert p.returncode == 2, (args, p.stderr)
         assert name in p.stderr and len(p.stderr.strip().splitlines()) == 1
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[bus]\ncrc = 'CRC-8/NOPE'\n")
-    p = subprocess.run([sys.executable, "-m", "mrowa", "run", str(bad)], capture_output=True,
-                       text=True, timeout=60)
-    assert p.returncode == 2 and "bus.crc" in p.stderr and str(bad) in p.stderr
+    for text, key in (("[bus]\ncrc = 'CRC-8/NOPE'\n", "bus.crc"),
+                      ("[cluster]\nwindow_ms = 15\n", "cluster.window_ms"),       # > half a tick
+                      ("[cluster]\nquantum_us = 2000\nwindow_ms = 5\n", "cluster.window_ms"),
+                      ("[cluster]\nwindow_ms = 0\n", "cluster.window_ms"),
+                      ("[cluster]\ncoupling = 'loose'\n", "cluster.coupling"),
+                      ("[cluster]\nload = 'guess'\n", "cluster.load")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text)
+        p = subprocess.run([sys.executable, "-m", "mrowa", "run", str(bad)], capture_output=True,
+                           text=True, timeout=60)
+        assert p.returncode == 2 and key in p.stderr and str(bad) in p.stderr, (text, p.stderr)
+        assert len(p.stderr.strip().splitlines()) == 1
 
 
 def test_the_printed_summary_has_the_attitude_and_the_imus_ledger_rows(tmp_path):

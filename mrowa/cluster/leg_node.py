@@ -92,8 +92,8 @@ class LegProcess:
                          a.foot_contact, a.clearance_m, a.clearance_per_rad, a.clearance_rate_m_s)
         except ValueError as e:
             raise nodelink.LinkError(f"ADVANCE_LEG_WINDOW: {e}") from None
-        slave, node, st = self.slave, self.node, self._state
-        st.q_rad, st.qd_rad_s = joints.q, joints.qd
+        slave, node = self.slave, self.node
+        q, qd = joints.q, joints.qd
         verdicts, torques, registers = [], [], []
         # the switch a tick sees, as the world's touch sensor has it: from the timestep
         # before (docs/world.md); the window's first tick sees the world's own
@@ -108,9 +108,8 @@ class LegProcess:
             if miso is not self._sent_miso:
                 registers.append((t, miso))
                 self._sent_miso = miso
-            st.foot_contact = contact
-            contact = joints.contact()
-            torque = node.advance(t + quantum, st).torque_nm
+            torque = node.advance_nm(t + quantum, q, qd, contact)
+            contact = joints.contact()        # the next tick's, from the joints now
             torques.append(torque)
             joints.step(torque, t, quantum)
             t += quantum
