@@ -4,7 +4,7 @@ A scenario has these top-level tables, each optional:
   [scenario]   name, seed, duration_s
   [geometry]   overrides of mrowa/data/geometry.toml (body, leg, legs.N)
   [gait]       default step parameters and stage durations
-  [cluster]    quantum_us, coupling, window_ms, load
+  [cluster]    quantum_us, coupling, window_ms, load, contact
   [master]     gait_tick_hz, k_ticks, max_step_mm, max_turn_deg, kp, kd, turn_kp,
                turn_kd, watchdog_ms, imu (the IMU on CS6), levelling
   [[commands]] at_s and one of walk_mm (+ direction_deg), turn_deg, pose, stop; a walk
@@ -42,6 +42,7 @@ class GaitConfig:
 
 COUPLINGS = ("windowed", "tight")
 LOAD_RULES = ("hold", "mean", "extrapolate")
+CONTACT_RULES = ("predict", "hold")
 DEFAULT_WINDOW_NS = 5_000_000
 
 
@@ -54,6 +55,7 @@ class ClusterConfig:
     coupling: str = "windowed"
     window_ns: int = DEFAULT_WINDOW_NS
     load: str = "hold"
+    contact: str = "predict"           # the foot switch in a window: predicted, or held
 
 
 @dataclass(frozen=True)
@@ -108,11 +110,12 @@ DEFAULT_COMMANDS = ({"at_s": 0.5, "walk_mm": 450.0},
 
 
 def _cluster(t: dict[str, Any], where: Where, gait_tick_ns: int) -> ClusterConfig:
-    reject_unknown(t, {"quantum_us", "coupling", "window_ms", "load"}, where)
+    reject_unknown(t, {"quantum_us", "coupling", "window_ms", "load", "contact"}, where)
     q_us = as_int(t.get("quantum_us", 1000), where / "quantum_us", lo=100, hi=100_000)
     quantum = q_us * 1000
     coupling = as_str(t.get("coupling", "windowed"), where / "coupling", set(COUPLINGS))
     load = as_str(t.get("load", "hold"), where / "load", set(LOAD_RULES))
+    contact = as_str(t.get("contact", "predict"), where / "contact", set(CONTACT_RULES))
     if "window_ms" in t:
         window = as_int(t["window_ms"], where / "window_ms", lo=1, hi=1000) * 1_000_000
         if window % quantum:
@@ -127,7 +130,7 @@ def _cluster(t: dict[str, Any], where: Where, gait_tick_ns: int) -> ClusterConfi
                 f"({gait_tick_ns / 1e6:g} ms)")
     else:                                # the default, in whole quanta, within that bound
         window = max(quantum, min(DEFAULT_WINDOW_NS, gait_tick_ns // 2) // quantum * quantum)
-    return ClusterConfig(quantum, coupling, window, load)
+    return ClusterConfig(quantum, coupling, window, load, contact)
 
 
 def _master(t: dict[str, Any], where: Where, g: GaitConfig) -> MasterConfig:

@@ -46,6 +46,9 @@ def test_a_row_is_the_run_it_names(tmp_path):
     (("--start-mm", "5,5.0"), "--start-mm"),
     (("--duration-s", "0"), "--duration-s"),
     (("--jobs", "two"), "--jobs"),
+    (("--coupling", "loose"), "--coupling"),
+    (("--window-ms", "0"), "--window-ms"),
+    (("--coupling", "tight", "--window-ms", "5"), "--window-ms"),
 ])
 def test_bad_arguments_exit_2_naming_the_argument(args, name):
     p = run_tool(*args)
@@ -65,5 +68,5 @@ def test_summary_counts_what_the_rows_show():
                                            "min_stability_margin_mm": margin, "heading_deg": heading}}
     s = course_matrix.summarise([rec(126, 0, 0, 5.0, 1.0), rec(40, 0, 12, -80.0, -30.0),
                                  rec(125, 1, 3, -2.0, 2.0), {"status": "error"}])
-    assert s == {"runs": 3, "climbed": 2, "fell": 1, "margin_below_zero": 2,
+    assert s == {"runs": 3, "climbed": 2, "fell": 1, "margin_below_zero": 2, "ticks_below_zero": 15,
                  "worst_margin_mm": -80.0, "worst_abs_heading_deg": 30.0}

@@ -1,7 +1,8 @@
 """How far windowed coupling moves a run from the tight reference (docs/cluster.md).
 
     python -m mrowa.tools.coupling_study [--walks flat,turn,course] [--windows 2,5,10]
-                                         [--load hold] [--seeds 1] [--jobs N] [--out FILE] [--json]
+                                         [--load hold] [--contact predict] [--seeds 1]
+                                         [--jobs N] [--out FILE] [--json]
 
 Each walk runs with `--coupling tight` and windowed at each window W (and load rule),
 same seed, in the in-process twin (bit for bit the eight-process run). A row compares a
@@ -17,7 +18,10 @@ the rest of a run by a tick; at equal plan time (virtual time less the ticks the
 has been held, which the study reads off the master's planner) that shift is taken out.
 
 The walks: `flat`, 600 mm ahead on flat ground (tripod); `turn`, 90° on the spot;
-`course`, the default scenario (flat, the 20 mm step, the 10° ramp; tripod then wave).
+`course`, the default scenario (flat, the 20 mm step, the 10° ramp; tripod then wave);
+`map`, the course's first 20 s (the flat floor and the step), where the host's map of
+the touchdowns is trusted and its RMSE is compared (over the whole course past the step
+the touchdowns are untrusted and there is no RMSE).
 Runs go through the sweep runner (tools/experiments/sweep.py): parallel workers, and with
 --out a JSON-lines file that a re-run resumes from.
 """
@@ -38,7 +42,7 @@ import numpy as np
 from mrowa.commands.common import format_table, non_negative_int
 from mrowa.commands.experiment import parse_ints
 from mrowa.errors import InputError
-from mrowa.scenario import LOAD_RULES
+from mrowa.scenario import CONTACT_RULES, LOAD_RULES
 from mrowa.tools.experiments import sweep
 
 FLAT_TERRAIN = """
@@ -55,6 +59,8 @@ WALKS = {
     "turn": ("[scenario]\nname = \"turn\"\nduration_s = 20.0\n" + FLAT_TERRAIN
              + "[[commands]]\nat_s = 0.2\nturn_deg = 90.0\n"),
     "course": "",                                  # the built-in default scenario
+    # its first 20 s, where the host's map is trusted (tests/test_host_mapping.py)
+    "map": "[scenario]\nduration_s = 20.0\n",
 }
 FIELDS = ("sim_s", "distance_m", "heading_deg", "falls", "min_stability_margin_mm",
           "stability_ticks", "stability_ticks_below_zero", "body_rise_mm", "map_rmse_mm",
@@ -68,7 +74,8 @@ def study_point(params: dict) -> dict:
     walk = params["walk"]
     cluster = f"[cluster]\ncoupling = \"{params['coupling']}\"\n"
     if params["coupling"] == "windowed":
-        cluster += f"window_ms = {int(params['window_ms'])}\nload = \"{params['load']}\"\n"
+        cluster += (f"window_ms = {int(params['window_ms'])}\nload = \"{params['load']}\"\n"
+                    f"contact = \"{params.get('contact', 'predict')}\"\n")
     with tempfile.TemporaryDirectory(prefix="mrowa-study-") as d:
         path = Path(d) / f"{walk}.toml"
         path.write_text(WALKS[walk] + cluster)
@@ -151,15 +158,20 @@ def compare(windowed: dict, tight: dict) -> dict:
     }
 
 
-def points(walks: list[str], windows: list[int], loads: list[str], seeds: list[int]) -> list[dict]:
+def points(walks: list[str], windows: list[int], loads: list[str], seeds: list[int],
+           contacts: list[str] = ("predict",)) -> list[dict]:
     out = []
     for walk in walks:
         for seed in seeds:
             out.append({"walk": walk, "coupling": "tight", "seed": seed})
             for w in windows:
                 for load in loads:
-                    out.append({"walk": walk, "coupling": "windowed", "window_ms": w,
-                                "load": load, "seed": seed})
+                    for contact in contacts:
+                        p = {"walk": walk, "coupling": "windowed", "window_ms": w, "load": load,
+                             "seed": seed}
+                        if contact != "predict":      # the default stays out of the key
+                            p["contact"] = contact
+                        out.append(p)
     return out
 
 
@@ -189,9 +201,11 @@ def _f(v, fmt):
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mrowa.tools.coupling_study",
                                 description="windowed coupling against the tight reference")
-    p.add_argument("--walks", default="flat,turn,course", help="flat, turn, course (default all)")
+    p.add_argument("--walks", default="flat,turn,course,map", help="flat, turn, course, map (default all)")
     p.add_argument("--windows", default="2,5,10", help="windows in ms (default 2,5,10)")
     p.add_argument("--load", default="hold", help=f"load rules, of {', '.join(LOAD_RULES)} (default hold)")
+    p.add_argument("--contact", default="predict",
+                   help=f"foot-switch rules, of {', '.join(CONTACT_RULES)} (default predict)")
     p.add_argument("--seeds", default="1", help="run seeds, e.g. 1-3 or 1,4 (default 1)")
     p.add_argument("--jobs", type=non_negative_int, default=0, help="worker processes (0: one per CPU)")
     p.add_argument("--out", default=None, help="JSON-lines results file (resumable)")
@@ -210,11 +224,15 @@ def main(argv: list[str] | None = None) -> int:
             if x not in LOAD_RULES:
                 raise InputError(f"argument --load: unknown rule {x!r} (one of {', '.join(LOAD_RULES)})")
         seeds = parse_ints(args.seeds, "--seeds")
+        contacts = [x for x in args.contact.split(",") if x]
+        for x in contacts:
+            if x not in CONTACT_RULES:
+                raise InputError(f"argument --contact: unknown rule {x!r} (one of {', '.join(CONTACT_RULES)})")
     except InputError as e:
         print(f"{p.prog}: error: {e}", file=sys.stderr)
         return 2
     try:
-        rep = sweep.run_sweep(study_point, points(walks, windows, loads, seeds),
+        rep = sweep.run_sweep(study_point, points(walks, windows, loads, seeds, contacts),
                               Path(args.out) if args.out else None, jobs=args.jobs,
                               progress=not args.json and sys.stderr.isatty(), desc="study")
     except OSError as e:
@@ -227,7 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         out = []
         for r in rows:
-            w = "tight" if r["coupling"] == "tight" else f"{r['window_ms']} ms {r['load']}"
+            w = "tight" if r["coupling"] == "tight" else (
+                f"{r['window_ms']} ms {r['load']}" + (f", contact {r['contact']}" if "contact" in r else ""))
             out.append([r["walk"], r["seed"], w, _f(r["distance_m"], ".3f"),
                         _f(r.get("distance_diff_pct"), "+.2f"), _f(r["heading_deg"], "+.2f"),
                         _f(r.get("heading_diff_deg"), "+.2f"), _f(r.get("joint_rms_max_deg"), ".2f"),

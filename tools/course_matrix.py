@@ -1,6 +1,7 @@
 """How well the walk holds up: the default course from several start positions and seeds.
 
     python -m mrowa.tools.course_matrix [--start-mm=-20,-10,0,10,20] [--seeds 1,2]
+                                        [--coupling windowed|tight] [--window-ms W]
                                         [--duration-s S] [--jobs N] [--out FILE] [--json]
 
 One run of the course is one trajectory of a chaotic system: a foot that lands a few
@@ -11,7 +12,8 @@ ramp; each seed changes the sensor noise and the switch bounce.
 
 Every run is the in-process twin, which gives the eight-process run's digest bit for bit
 (tests/test_cluster.py), so a row is reproduced by `mrowa run` on a scenario holding the
-same `[start] y_mm` and `--seed`. The runs go through the experiments' sweep runner
+same `[start] y_mm` and `--seed` (and the `[cluster]` coupling the matrix ran in: windowed
+at the default window unless --coupling / --window-ms say otherwise). The runs go through the experiments' sweep runner
 (tools/experiments/sweep.py): parallel worker processes, and with --out a JSON-lines file
 that a re-run resumes from.
 """
@@ -24,7 +26,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from mrowa.commands.common import format_table, non_negative_int, positive_number
+from mrowa.commands.common import format_table, non_negative_int, positive_int, positive_number
 from mrowa.commands.experiment import parse_floats, parse_ints
 from mrowa.errors import InputError
 from mrowa.tools.experiments import sweep
@@ -40,12 +42,19 @@ ROW_FIELDS = ("sim_s", "distance_m", "heading_deg", "body_rise_mm", "falls",
 
 
 def course_point(params: dict) -> dict:
-    """One run: the default scenario with the start moved by `start_mm` along +Y."""
+    """One run: the default scenario with the start moved by `start_mm` along +Y, in the
+    coupling the point names (the default's without)."""
     from mrowa.cluster import inprocess
     from mrowa.cluster.options import RunOptions
+    cluster = ""
+    if "coupling" in params:
+        cluster += f"coupling = \"{params['coupling']}\"\n"
+    if "window_ms" in params:
+        cluster += f"window_ms = {int(params['window_ms'])}\n"
     with tempfile.TemporaryDirectory(prefix="mrowa-course-") as d:
         path = Path(d) / f"start_{params['start_mm']:+g}mm.toml"
-        path.write_text(f"[start]\ny_mm = {float(params['start_mm'])!r}\n")
+        path.write_text(f"[start]\ny_mm = {float(params['start_mm'])!r}\n"
+                        + (f"[cluster]\n{cluster}" if cluster else ""))
         r = inprocess.run(RunOptions(scenario_path=str(path), seed=params["seed"],
                                      duration_s=params.get("duration_s")))
     return {k: r[k] for k in ROW_FIELDS}
@@ -63,6 +72,7 @@ def summarise(records: list[dict]) -> dict:
         "climbed": sum(r["body_rise_mm"] > CLIMBED_MM for r in rows),
         "fell": sum(r["falls"] > 0 for r in rows),
         "margin_below_zero": sum(r["stability_ticks_below_zero"] > 0 for r in rows),
+        "ticks_below_zero": sum(r["stability_ticks_below_zero"] for r in rows),
         "worst_margin_mm": min(margins) if margins else None,
         "worst_abs_heading_deg": max((abs(r["heading_deg"]) for r in rows), default=None),
     }
@@ -75,6 +85,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="start offsets along the walk, mm (default -20,-10,0,10,20; a list "
                         "that begins with a minus needs the = form: --start-mm=-20,0)")
     p.add_argument("--seeds", default="1", help="run seeds, e.g. 1-3 or 1,4,9 (default 1)")
+    p.add_argument("--coupling", choices=("windowed", "tight"), default=None,
+                   help="the runs' coupling (default: the scenario's, windowed)")
+    p.add_argument("--window-ms", type=positive_int, default=None,
+                   help="windowed coupling's window, ms (default: the scenario's)")
     p.add_argument("--duration-s", type=positive_number("s"), default=None,
                    help="simulated seconds per run (default: the scenario's)")
     p.add_argument("--jobs", type=non_negative_int, default=0, help="worker processes (0: one per CPU)")
@@ -86,6 +100,13 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"{p.prog}: error: {e}", file=sys.stderr)
         return 2
+    if args.coupling is not None:
+        points = [{**pt, "coupling": args.coupling} for pt in points]
+    if args.window_ms is not None:
+        if args.coupling == "tight":
+            print(f"{p.prog}: error: argument --window-ms: tight coupling has no window", file=sys.stderr)
+            return 2
+        points = [{**pt, "window_ms": args.window_ms} for pt in points]
     if args.duration_s is not None:
         points = [{**pt, "duration_s": args.duration_s} for pt in points]
     try:
@@ -116,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
                             "min margin mm", "ticks < 0", "digest"], rows))
         s = summary
         print(f"{s['runs']} runs: {s['climbed']} got up the ramp (rise > {CLIMBED_MM:.0f} mm), "
-              f"{s['fell']} fell, {s['margin_below_zero']} had the margin below zero"
+              f"{s['fell']} fell, {s['margin_below_zero']} had the margin below zero "
+              f"({s['ticks_below_zero']} ticks in all)"
               + (f" (worst {s['worst_margin_mm']:.1f} mm)" if s["worst_margin_mm"] is not None else "")
               + (f"; largest heading drift {s['worst_abs_heading_deg']:.1f}°"
                  if s["worst_abs_heading_deg"] is not None else ""))

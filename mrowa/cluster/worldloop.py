@@ -224,6 +224,9 @@ class WorldLoop:
         # the Bluetooth serial link (docs/host-link.md)
         self.host = host if host is not None else WorldHost.build(opts, setup)
         self.load = LoadRule(sc.cluster.load, self.world) if self.windowed else None
+        # the foot switch through a window: predicted from the foot's clearance, or
+        # (`contact = "hold"`) held as it was at the window's start: no gradient, no rate
+        self.predict_contact = sc.cluster.contact == "predict"
 
         # the master's side: MISO frames for it, verdicts, what it said last
         self.master_inbox: list[tuple[int, int, bytes]] = []
@@ -415,6 +418,8 @@ class WorldLoop:
         load = self.load
         if load is not None:
             clearance, per_rad, body_rate = world.foot_clearance()
+            if not self.predict_contact:
+                per_rad, body_rate = np.zeros((6, 3)), np.zeros(6)
         for i, leg in self.legs.items():
             if not leg.alive:
                 continue
