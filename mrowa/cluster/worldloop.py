@@ -4,19 +4,19 @@ window at a time. In tight coupling the window is the 1 ms quantum and the legs 
 torques every quantum; in windowed coupling each leg integrates its own joints over the
 window against the load the world reports, and returns the torques it applied.
 
-One window [t0, t1), phase by phase (WorldLoop.window):
+One window [t0, t1), phase by phase (WorldLoop.window_step; docs/node-link.md):
 
 1. bus (start): the transfers the master queued for the boundaries in [t0, t1) are
    clocked to their last bit; their MOSI frames go to the legs, stamped with the tick at
    which the leg takes them (the boundary of their queue).
 2. exchange: ADVANCE to every leg and, a window ahead of the legs, to the master for
-   its due quantum; the UART wire every quantum; the DONEs back.
-3. verdicts: the frames' verdicts booked, dead legs and the master's state noted.
-4. physics, quantum by quantum: each transfer is completed (MISO from the legs' data
+   its due quantum, with the UART wire every quantum; the DONEs back.
+3. verdicts: the legs' verdicts on their frames booked, a dead leg reported.
+4. physics, quantum by quantum: each transfer is completed (bus: MISO from the legs' data
    registers as they were when its queue was taken, the IMU's answer, ledger, digest,
    traces) once the physics has reached its time on the timestep grid; then MuJoCo steps
-   with the legs' torques, the IMU's truth is flushed, and the ground truth is sampled at
-   the gait ticks.
+   with the legs' torques, the IMU's truth is flushed, and (sampling) the ground truth
+   is taken at the gait ticks.
 5. pacing: progress, --realtime, and a launcher that has gone away.
 """
 
@@ -87,7 +87,8 @@ class RemoteLeg:
         self.loaded: list[tuple[int, bytes]] = []   # ... and as it loaded it since (tick, bytes)
         self.take_ns = 0                 # the tick at which the frames now sent are taken
         self.inbox: list[tuple[int, int, bytes]] = []   # (take ns, t ns, MOSI)
-        self.waiting: list[Deferred] = []     # verdicts due in the next DONE
+        self.waiting: list[Deferred] = []     # verdicts due in the next DONE ...
+        self.verdicts = ()                    # ... as it gave them
         self.pending: list[Deferred] = []     # verdicts for the frames in inbox
         self.torque = np.zeros((1, 3))   # one row per quantum of the window
         self.q_ref = np.zeros(3)
@@ -197,7 +198,6 @@ class WorldLoop:
         self.quantum = q = sc.cluster.quantum_ns
         self.window = setup.window_ns
         self.windowed = setup.coupling == "windowed"
-        self.duration_ns = setup.duration_ns
         self.gait_tick_ns = sc.master.gait_tick_ns
         self.master = master_link
         self.legs = {i: RemoteLeg(i, *leg_links[i]) for i in sorted(leg_links)}
@@ -285,7 +285,7 @@ class WorldLoop:
             self._run_master(t1 - self.quantum)
         self._bus_start(t0, t1)
         self._exchange(t0, t1)
-        self._verdicts(t1)
+        self._verdicts()
         self._physics(t0, t1)
         self.t = t1
         self.quanta += (t1 - t0) // self.quantum
@@ -369,12 +369,19 @@ class WorldLoop:
                     send_legs()
                     send_legs = None
                 tx = self._recv_master(e)
-            self.uart_rx += self.host.exchange(e, tx)   # the UART wire runs every quantum
-            self._lap("host")
+            self._uart(e, tx)
             self.master_until = e
             e += q
         if send_legs is not None:
             send_legs()
+
+    # -- UART -------------------------------------------------------------------------
+
+    def _uart(self, t_end: int, master_tx: bytes) -> None:
+        """The UART wire over the quantum ending at t_end, whether or not the master was
+        advanced; what reaches the master waits for its next ADVANCE."""
+        self.uart_rx += self.host.exchange(t_end, master_tx)
+        self._lap("host")
 
     def _send_master(self, t_end: int, uart: bool = True) -> None:
         self.master.send(nodelink.pack_advance_master(
@@ -466,12 +473,7 @@ class WorldLoop:
                 if any(not t0 <= t < t1 for t, _ in registers):
                     raise nodelink.LinkError(f"leg {leg.leg}: a data register loaded outside "
                                              f"the window [{t0}, {t1}) ns")
-            if leg.waiting:
-                for d_, v in zip(leg.waiting, verdicts):
-                    d_.resolve(v, "" if v else "rejected by the leg")
-                for d_ in leg.waiting[len(verdicts):]:     # a node that said nothing
-                    d_.resolve(False, "no verdict from the leg")
-                leg.waiting = []
+            leg.verdicts = verdicts
             leg.q_ref = q_ref
             leg.loaded.extend(registers)
         self._lap("legs")
@@ -489,8 +491,16 @@ class WorldLoop:
 
     # -- verdicts ---------------------------------------------------------------------
 
-    def _verdicts(self, t1: int) -> None:
+    def _verdicts(self) -> None:
+        """The legs' verdicts on the frames of their ADVANCE, booked (the master's are,
+        with its DONE); a leg gone is reported once."""
         for i, leg in self.legs.items():
+            if leg.waiting:
+                for d, v in zip(leg.waiting, leg.verdicts):
+                    d.resolve(v, "" if v else "rejected by the leg")
+                for d in leg.waiting[len(leg.verdicts):]:     # a node that said nothing
+                    d.resolve(False, "no verdict from the leg")
+                leg.waiting = []
             if not leg.alive and i not in self.reported_dead:
                 self.reported_dead.add(i)
                 who = f"pid {leg.pid}" if leg.pid else "before its HELLO"
