@@ -58,9 +58,9 @@ def greet(links: list[socket.socket]) -> tuple[socket.socket, dict[int, tuple[so
     return master, legs
 
 
-def run(opts: RunOptions, links: list[socket.socket], progress) -> dict:
+def run(opts: RunOptions, links: list[socket.socket], progress, truth=None) -> dict:
     master, legs = greet(links)
-    return lockstep(opts, master, legs, progress, watch_parent=True)
+    return lockstep(opts, master, legs, progress, watch_parent=True, truth=truth)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,7 +85,11 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         opts = RunOptions.read_fd(args.config_fd)
-        result = run(opts, links, progress)
+        truth = None
+        if opts.host_port is not None:            # a dashboard watches: the truth for it
+            from mrowa.host.truth import Truth, format_line
+            truth = lambda gt: line(format_line(Truth.of(gt)))   # noqa: E731
+        result = run(opts, links, progress, truth)
     except InputError as e:
         print(f"world: {e}", file=sys.stderr)
         return 2

@@ -188,10 +188,12 @@ class LoadRule:
 
 class WorldLoop:
     """One run. `master_link` and the legs' links need only send(bytes) and recv(n) ->
-    bytes (b"" when closed): sockets, or in-process links (cluster/inprocess)."""
+    bytes (b"" when closed): sockets, or in-process links (cluster/inprocess).
+    `truth(gt)`, if given, sees the latest ground-truth sample at each progress point
+    (for the dashboard, host/truth.py); it only reads what the run samples anyway."""
 
     def __init__(self, opts: RunOptions, master_link, leg_links: dict, progress,
-                 watch_parent: bool = False, host: WorldHost | None = None):
+                 watch_parent: bool = False, host: WorldHost | None = None, truth=None):
         self.opts = opts
         self.setup = setup = runsetup.build(opts)
         sc = setup.scenario
@@ -203,6 +205,7 @@ class WorldLoop:
         self.legs = {i: RemoteLeg(i, *leg_links[i]) for i in sorted(leg_links)}
         self.progress = progress
         self.progress_line = getattr(progress, "line", lambda text: None)
+        self.truth = truth
         self.watch_parent = watch_parent
 
         self.world = setup.world()
@@ -592,6 +595,8 @@ class WorldLoop:
         if t >= self.next_progress:
             while self.next_progress <= t:
                 self.next_progress += PROGRESS_EVERY_NS
+            if self.truth is not None and self.stats.samples:
+                self.truth(self.stats.samples[-1][1])
             self.progress(t, self.end_ns)
             if self.watch_parent and os.getppid() == 1:
                 # the launcher is gone (killed outright): do not linger
@@ -643,6 +648,6 @@ def _recv(sock, name: str) -> bytes:
 
 
 def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,
-             watch_parent: bool = False, host: WorldHost | None = None) -> dict:
+             watch_parent: bool = False, host: WorldHost | None = None, truth=None) -> dict:
     """The run itself: WorldLoop(...).run()."""
-    return WorldLoop(opts, master_sock, leg_socks, progress, watch_parent, host).run()
+    return WorldLoop(opts, master_sock, leg_socks, progress, watch_parent, host, truth).run()
