@@ -54,7 +54,7 @@ class Bench:
         self.tick = 0
 
     def _judge(self, miso):
-        from mrowa.cluster.world_node import Deferred
+        from mrowa.cluster.worldloop import Deferred
         d = Deferred()
         self._pending.append(d)
         return d
