@@ -67,6 +67,7 @@ def test_a_line_that_is_not_a_truth_line_is_none(line):
 
 def test_the_launcher_hands_truth_lines_on_and_ignores_the_rest(tmp_path):
     from mrowa.cluster.launcher import Progress, _watch
+    from mrowa.cluster.world_node import RESULT_PREFIX
     script = ("import sys\n"
               "print('progress 100000000 1000000000')\n"
               "print('truth 100000000 0 50 10850 1000 -2000 3000')\n"
@@ -75,9 +76,9 @@ def test_the_launcher_hands_truth_lines_on_and_ignores_the_rest(tmp_path):
               "print('truth 200000000 -1 60 10850 0 0 -3141593')\n")
     world = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, cwd=tmp_path)
     got = []
-    first = _watch(world, [world], Progress(False), got.append)
+    first, result = _watch(world, [world], Progress(False), RESULT_PREFIX, on_truth=got.append)
     world.stdout.close()
-    assert first is not None
+    assert first is not None and result is None          # no result line: none
     assert [t.t_ns for t in got] == [100_000_000, 200_000_000]
     assert got[0].position_mm == (0.0, 0.5, 108.5) and got[0].rpy_rad == (0.001, -0.002, 0.003)
     assert got[1].rpy_rad[2] == pytest.approx(-math.pi, abs=1e-6)
