@@ -5,7 +5,7 @@ endpoint sits at the far end. Everything in virtual time: same scenario and seed
 map, bit for bit.
 
 The master's side is the real one (mrowa/cluster/master_node.py with its HostLink); the
-world's UART duty is world_node.lockstep's own, with this module's WorldHost at its far end.
+world's UART duty is worldloop.lockstep's own, with this module's WorldHost at its far end.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from mrowa.cluster.inprocess import LocalLink
 from mrowa.cluster.leg_node import LegProcess
 from mrowa.cluster.master_node import MasterNode, build
 from mrowa.cluster.options import RunOptions
-from mrowa.cluster.world_node import lockstep
+from mrowa.cluster.worldloop import lockstep
 from mrowa.firmware.master.host_link import HostLink
 from mrowa.host.mapper import HeightMap
 from mrowa.host.session import HostSessionConfig, ScriptedHost

@@ -96,7 +96,7 @@ def test_p9_3_the_imu_on_cs6_decodes_in_mode_3_beside_the_legs_in_mode_0(tmp_pat
     """The IMU's transfers (SPI mode 3, SCLK idling high, 16-bit words) and the legs'
     (mode 0) in one VCD: sigrok reads each chip-select in its own mode back to the log."""
     from mrowa.cluster.runsetup import CS_MODES
-    from mrowa.cluster.world_node import IMU_GAP_NS
+    from mrowa.cluster.worldloop import IMU_GAP_NS
     from mrowa.firmware.master.imu import IMU_CS, ImuDriver
     from mrowa.plant.imu.adis16405 import Adis16405
     from mrowa.plant.imu.truth import G_M_S2, TruthLog

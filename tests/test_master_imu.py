@@ -13,7 +13,7 @@ from mrowa.bus.faults import FaultChain, parse_faults
 from mrowa.bus.ledger import FrameClass
 from mrowa.bus.spi import SpiWire
 from mrowa.cluster.runsetup import CS_MODES
-from mrowa.cluster.world_node import IMU_GAP_NS
+from mrowa.cluster.worldloop import IMU_GAP_NS
 from mrowa.config import Where
 from mrowa.firmware.master import imu as imu_mod
 from mrowa.firmware.master.imu import IMU_CS, ImuDriver

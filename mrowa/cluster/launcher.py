@@ -20,7 +20,6 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from mrowa.cluster.options import RunOptions
 from mrowa.errors import CheckFailed, Terminated

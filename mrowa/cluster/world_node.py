@@ -20,7 +20,7 @@ import sys
 
 from mrowa.bus import nodelink
 from mrowa.cluster.options import RunOptions
-from mrowa.cluster.worldloop import FRAME_GAP_NS, IMU_GAP_NS, PHASES, lockstep  # noqa: F401
+from mrowa.cluster.worldloop import lockstep
 from mrowa.errors import InputError
 
 HELLO_TIMEOUT_S = 60.0

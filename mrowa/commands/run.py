@@ -160,7 +160,7 @@ def print_summary(r: dict) -> None:
           f"sync efficiency {r['sync_efficiency'] or 0:.2f})")
     phases = r.get("world_phase_us")
     if phases:
-        from mrowa.cluster.world_node import PHASES
+        from mrowa.cluster.worldloop import PHASES
         print("the world's quantum, mean wall µs: "
               + ", ".join(f"{k} {phases[k]:.0f}" for k in PHASES if k in phases))
     print(f"walked {r['distance_m'] * 1000:.1f} mm (commanded {r['commanded_distance_m'] * 1000:.1f} mm), "
