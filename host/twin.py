@@ -5,19 +5,19 @@ endpoint sits at the far end. Everything in virtual time: same scenario and seed
 map, bit for bit.
 
 The master's side is the real one (mrowa/cluster/master_node.py with its HostLink); the
-world's UART duty is worldloop.lockstep's own, with this module's WorldHost at its far end.
+world's UART duty is the world's loop's own (worldloop.WorldLoop), with this module's WorldHost at its far end.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 from mrowa.cluster.inprocess import LocalLink
 from mrowa.cluster.leg_node import LegProcess
 from mrowa.cluster.master_node import MasterNode, build
 from mrowa.cluster.options import RunOptions
-from mrowa.cluster.worldloop import lockstep
+from mrowa.cluster.worldloop import WorldLoop
 from mrowa.firmware.master.host_link import HostLink
 from mrowa.host.mapper import HeightMap
 from mrowa.host.session import HostSessionConfig, ScriptedHost
@@ -40,6 +40,15 @@ def run(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
     LiveHost, a TCP bridge). The map is built from the bytes that reach the host.
     `truth(Truth)` sees the world's truth every 100 ms of virtual time (host/truth.py:
     the dashboard's; reading it leaves the run as it is)."""
+    world, finish = loop(opts, session, host, progress, interactive, truth)
+    return finish(world.run())
+
+
+def loop(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
+         progress=lambda t, total: None, interactive: bool = True, truth=None
+         ) -> tuple[WorldLoop, Callable[[dict], HostedRun]]:
+    """The hosted run set up and not yet run, as run() takes it: the world's loop (its
+    `.stats` keep the samples) and what turns the loop's result into the HostedRun."""
     unit = build(opts)
     sc = opts.scenario()
     session = session or getattr(host, "config", None) or sc.host or HostSessionConfig()
@@ -55,13 +64,16 @@ def run(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
     if truth is not None:
         from mrowa.host.truth import Truth
         seen = lambda gt: truth(Truth.of(gt))    # noqa: E731
-    result = lockstep(opts, LocalLink(master.on_welcome, master.on_advance), links, progress,
+
+    def finish(result: dict) -> HostedRun:
+        out = HostedRun(result, master, far, world_host.map)
+        out.summary = world_host.finish(opts.out_dir)
+        out.summary.update(summary(out))
+        out.summary["uart"] = out.summary["host_link"]["uart"]
+        return out
+    world = WorldLoop(opts, LocalLink(master.on_welcome, master.on_advance), links, progress,
                       host=world_host, truth=seen)
-    out = HostedRun(result, master, far, world_host.map)
-    out.summary = world_host.finish(opts.out_dir)
-    out.summary.update(summary(out))
-    out.summary["uart"] = out.summary["host_link"]["uart"]
-    return out
+    return world, finish
 
 
 def summary(r: HostedRun) -> dict:

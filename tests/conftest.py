@@ -17,9 +17,7 @@ def default_course(tmp_path_factory):
 
 def pytest_collection_modifyitems(config, items):
     """Under `-n 2` (pyproject.toml), the tests of one costly shared run go to one worker,
-    so the run is made once: the twin's course here, the eight processes' in
-    test_cluster.py."""
+    so the run is made once."""
     for item in items:
         if "default_course" in getattr(item, "fixturenames", ()):
-            where = "cluster" if item.module.__name__.endswith("test_cluster") else "twin"
-            item.add_marker(pytest.mark.xdist_group(f"default-course-{where}"))
+            item.add_marker(pytest.mark.xdist_group("default-course"))

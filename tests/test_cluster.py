@@ -125,16 +125,12 @@ def test_turn_90_degrees_within_10(tmp_path):
     assert abs(r["heading_deg"] - 90.0) <= 10.0, r
 
 
-@pytest.fixture(scope="module")
-def default_course(tmp_path_factory):
-    out = tmp_path_factory.mktemp("course")
-    return (*mrowa_run("--out", str(out)), out)
-
-
 def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
-    code, r, err, tmp_path = default_course
-    assert code == 0, err
-    assert r["falls"] == 0
+    """The whole course, as `mrowa run --out DIR` runs it (tests/conftest.py: the
+    in-process twin, the eight processes' run bit for bit)."""
+    run, tmp_path = default_course
+    r = run.result
+    assert r["problems"] == [] and r["falls"] == 0, r["problems"]
     gt = __import__("numpy").load(tmp_path / "ground_truth.npz")
     body = gt["body_position_mm"]
     assert body[-1, 1] > 1800.0            # past the ramp's top (1.2 m + 0.6 m)
@@ -144,7 +140,6 @@ def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
         assert (tmp_path / f).stat().st_size > 0
 
 
-@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="with body levelling (issue 14) 12 of 8645 ticks dip below "
                    "zero, the least -11.4 mm: two or three feet touch, the others stand 1-1.5 mm "
                    "off the ground (docs/cluster.md); levelling off, 42 ticks, -58.7 mm")
@@ -152,13 +147,11 @@ def test_default_scenario_stability_margin_never_below_zero(default_course):
     """The wave gait over the step and the ramp (five feet down), with the leg stopping a
     landing foot at its switch (P5.3.2): measured 0 of 8796 ticks, at least 4.3 mm, before
     the body was levelled. Strict: once the margin holds again, this says so."""
-    code, r, err, _out = default_course
-    assert code == 0, err
+    r = default_course[0].result
     assert r["stability_ticks_below_zero"] == 0, (r["stability_ticks_below_zero"], r["stability_ticks"])
     assert r["min_stability_margin_mm"] >= 0.0, r["min_stability_margin_mm"]
 
 
-@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="with the lowering's ground expected on the standing "
                    "feet's plane (issue 14) the master stops the walk at 154.8 s (leg 1 failed "
                    "its link, heading 16.9 deg); it climbed before, and does with a 3 mm margin "

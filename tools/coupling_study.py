@@ -5,7 +5,8 @@
                                          [--jobs N] [--out FILE] [--json]
 
 Each walk runs with `--coupling tight` and windowed at each window W (and load rule),
-same seed, in the in-process twin (bit for bit the eight-process run). A row compares a
+same seed, in the in-process twin with the host attached (bit for bit the eight-process
+run). A row compares a
 windowed run with its tight twin: the distance walked (relative difference), the final
 heading, the joint angles at every gait tick (RMS difference per joint, the worst of the
 18), the host's map RMSE, and the run's own figures (margin, falls). A 1 ms window is the
@@ -18,10 +19,8 @@ the rest of a run by a tick; at equal plan time (virtual time less the ticks the
 has been held, which the study reads off the master's planner) that shift is taken out.
 
 The walks: `flat`, 600 mm ahead on flat ground (tripod); `turn`, 90° on the spot;
-`course`, the default scenario (flat, the 20 mm step, the 10° ramp; tripod then wave);
-`map`, the course's first 20 s (the flat floor and the step), where the host's map of
-the touchdowns is trusted and its RMSE is compared (over the whole course past the step
-the touchdowns are untrusted and there is no RMSE).
+`course`, the default scenario (flat, the 20 mm step, the 10° ramp; tripod then wave),
+whose map of the touchdowns covers the whole course (docs/imu.md).
 Runs go through the sweep runner (tools/experiments/sweep.py): parallel workers, and with
 --out a JSON-lines file that a re-run resumes from.
 """
@@ -59,8 +58,6 @@ WALKS = {
     "turn": ("[scenario]\nname = \"turn\"\nduration_s = 20.0\n" + FLAT_TERRAIN
              + "[[commands]]\nat_s = 0.2\nturn_deg = 90.0\n"),
     "course": "",                                  # the built-in default scenario
-    # its first 20 s, where the host's map is trusted (tests/test_host_mapping.py)
-    "map": "[scenario]\nduration_s = 20.0\n",
 }
 FIELDS = ("sim_s", "distance_m", "heading_deg", "falls", "min_stability_margin_mm",
           "stability_ticks", "stability_ticks_below_zero", "body_rise_mm", "map_rmse_mm",
@@ -68,9 +65,10 @@ FIELDS = ("sim_s", "distance_m", "heading_deg", "falls", "min_stability_margin_m
 
 
 def study_point(params: dict) -> dict:
-    """One walk in one coupling, in the in-process twin."""
-    from mrowa.cluster import inprocess
+    """One walk in one coupling, in the in-process twin with the host (its map), as
+    `mrowa run` runs it."""
     from mrowa.cluster.options import RunOptions
+    from mrowa.host import twin
     walk = params["walk"]
     cluster = f"[cluster]\ncoupling = \"{params['coupling']}\"\n"
     if params["coupling"] == "windowed":
@@ -80,10 +78,11 @@ def study_point(params: dict) -> dict:
         path = Path(d) / f"{walk}.toml"
         path.write_text(WALKS[walk] + cluster)
         cpu0 = time.process_time()
-        lp = inprocess.loop(RunOptions(scenario_path=str(path), seed=params["seed"],
-                                       duration_s=params.get("duration_s")))
+        lp, finish = twin.loop(RunOptions(scenario_path=str(path), seed=params["seed"],
+                                          duration_s=params.get("duration_s")))
         holds = _record_holds(lp)
-        r = lp.run()
+        hosted = finish(lp.run())
+        r = {**hosted.result, **hosted.summary}
         cpu = time.process_time() - cpu0
     q = np.degrees(np.array([s[3] for s in lp.stats.samples], dtype=float)).astype(np.float32)
     out = {k: r.get(k) for k in FIELDS}
@@ -201,7 +200,7 @@ def _f(v, fmt):
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mrowa.tools.coupling_study",
                                 description="windowed coupling against the tight reference")
-    p.add_argument("--walks", default="flat,turn,course,map", help="flat, turn, course, map (default all)")
+    p.add_argument("--walks", default="flat,turn,course", help="flat, turn, course (default all)")
     p.add_argument("--windows", default="2,5,10", help="windows in ms (default 2,5,10)")
     p.add_argument("--load", default="hold", help=f"load rules, of {', '.join(LOAD_RULES)} (default hold)")
     p.add_argument("--contact", default="predict",

@@ -137,23 +137,27 @@ class Footholds:
 
     def reachable(self, leg: int, target: np.ndarray, p_plan: np.ndarray) -> np.ndarray:
         """Never send what the leg cannot take: pull the target back toward `p_plan`
-        (which the leg can reach) until IK accepts it."""
-        i = leg - 1
-        try:
-            kinematics.ik(self.legs[i], target)
+        (which the leg can reach) until IK accepts it as the frame carries it (0.1 mm:
+        a target found within a hair of the reach's edge can round to beyond it, and
+        a foot held at its edge then has every target rejected)."""
+        geom = self.legs[leg - 1]
+
+        def takes(p) -> bool:
+            try:
+                kinematics.ik(geom, C.foot_mm_as_sent(p))
+                return True
+            except kinematics.KinematicsError:
+                return False
+        if takes(target):
             return target
-        except kinematics.KinematicsError:
-            pass
         lo, hi = 0.0, 1.0                            # fraction of the adjustment kept
         for _ in range(12):
             mid = 0.5 * (lo + hi)
-            t = p_plan + (target - p_plan) * mid
-            try:
-                kinematics.ik(self.legs[i], t)
+            if takes(p_plan + (target - p_plan) * mid):
                 lo = mid
-            except kinematics.KinematicsError:
+            else:
                 hi = mid
-        return p_plan + (target - p_plan) * lo
+        return np.array(C.foot_mm_as_sent(p_plan + (target - p_plan) * lo))
 
     def tick(self) -> None:
         """Once per gait tick: the body follows the mean foothold, slowly."""

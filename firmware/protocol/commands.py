@@ -12,6 +12,7 @@ from dataclasses import dataclass
 MOVE_MS_MAX = 10_000          # P5.3: longer moves are split by the master
 ANGLE_CDEG_MAX = 18_000       # P5.4: |q| <= 180.00 deg
 WATCHDOG_MS_MAX = 10_000
+FOOT_MM_SCALE = 10            # P5.3: a foot target's coordinates in 0.1 mm
 GAIN_RAW_MAX = 0x7FFF         # P5.6: gains below 128.0 (8.8 fixed point)
 
 
@@ -182,6 +183,12 @@ PAYLOAD_LEN = {**{c: 0 for c in _EMPTY}, Cmd.FOOT_TARGET: _TARGET.size,
                Cmd.SET_WATCHDOG: _WATCHDOG.size}
 
 
+def foot_mm_as_sent(p_mm):
+    """A foot position as a FOOT_TARGET carries it (P5.3: rounded to 0.1 mm): what the
+    leg checks against its reach, so what the master must check too."""
+    return [round(v * FOOT_MM_SCALE) / FOOT_MM_SCALE for v in p_mm]
+
+
 def _fixed(value: float, scale: int, field: str, lo: int, hi: int) -> int:
     raw = round(value * scale)
     if not lo <= raw <= hi:
@@ -203,7 +210,7 @@ def pack(cmd: Command) -> bytes:
     """The payload bytes of a command; PayloadRange if a value cannot be sent."""
     if isinstance(cmd, FootTarget):
         _check_move(cmd.move_ms)
-        return _TARGET.pack(*(_fixed(v, 10, n, -32768, 32767) for n, v in
+        return _TARGET.pack(*(_fixed(v, FOOT_MM_SCALE, n, -32768, 32767) for n, v in
                               (("x_mm", cmd.x_mm), ("y_mm", cmd.y_mm), ("z_mm", cmd.z_mm))),
                             cmd.move_ms)
     if isinstance(cmd, JointTargets):
@@ -233,7 +240,7 @@ def unpack(code: Cmd, payload: bytes) -> Command:
     if code is Cmd.FOOT_TARGET:
         x, y, z, move = _TARGET.unpack(payload)
         _check_move(move)
-        return FootTarget(x / 10, y / 10, z / 10, move)
+        return FootTarget(x / FOOT_MM_SCALE, y / FOOT_MM_SCALE, z / FOOT_MM_SCALE, move)
     if code is Cmd.JOINT_TARGETS:
         a, b, c, move = _TARGET.unpack(payload)
         for n, raw in (("q1_deg", a), ("q2_deg", b), ("q3_deg", c)):
