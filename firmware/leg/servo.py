@@ -47,11 +47,14 @@ def _joint(j, field="joint") -> int:
     return j - 1
 
 
-# P5.3.2 touchdown: a standing foot is never pressed below where its switch closed (a
-# preload would lift the body off the other feet: docs/cluster.md), and a foot that meets
-# the ground with its move still going down is stopped there within TOUCHDOWN_STOP_MS
+# P5.3.2 touchdown: a standing foot is not pressed below where its switch closed faster
+# than TOUCHDOWN_SINK_MM_PER_S (a landing's press would lift the body off the other feet:
+# docs/cluster.md; the sink is the master's body-lift rate, so the standing feet can raise
+# the body up a slope), and a foot that meets the ground with its move still going down
+# is stopped there within TOUCHDOWN_STOP_MS
 TOUCHDOWN_PRELOAD_MM = 0.0
 TOUCHDOWN_STOP_MS = 30.0
+TOUCHDOWN_SINK_MM_PER_S = 5.0
 
 
 class LegFirmware:
@@ -91,6 +94,7 @@ class LegFirmware:
         self.at_limit = [False] * JOINTS
         self._last_foot = None          # (time ms, q rad) of the last foot target: P5.3.1
         self._touch_z_mm = None         # foot z (O_i) where the switch last closed: P5.3.2
+        self._floor_ms = 0.0            # when that floor last moved (or was last asked to)
         self._foot_target_mm = None     # the foot target being followed (O_i, as taken)
         self._target_while_off = [None] * JOINTS   # (counts, ms) commanded with torque off
         self._current_zero = scale.zero_counts
@@ -156,6 +160,7 @@ class LegFirmware:
                 self._touch_z_mm = None
             else:
                 self._touch_z_mm = float(kinematics.fk(self.geom, [p / COUNTS_PER_RAD for p in self.position])[2])
+                self._floor_ms = self.ticks * self.tick_ms
                 self._stop_at_touchdown()
 
     def _stop_at_touchdown(self) -> None:
@@ -215,15 +220,23 @@ class LegFirmware:
         ms = _move_time(move_time_ms)
         self._check_motion_allowed()
         touch = self._touch_z_mm
+        now_ms = self.ticks * self.tick_ms
         if touch is not None and p[2] < touch - TOUCHDOWN_PRELOAD_MM:
-            # P5.3.2: standing on the ground, never push the foot into it: a foot that
-            # landed early (a step, a slope) stays where it landed
-            p = (p[0], p[1], touch - TOUCHDOWN_PRELOAD_MM)
+            # P5.3.2: standing on the ground, the foot is pressed no faster than the
+            # sink rate, over the time since the last target or this move's, the
+            # shorter: a foot that landed early (a step, a slope) stays where it landed,
+            # and the standing feet follow the body's lift
+            dt_ms = min(now_ms - self._floor_ms, ms)
+            floor = max(p[2], touch - TOUCHDOWN_SINK_MM_PER_S * 1e-3 * dt_ms)
+            p = (p[0], p[1], floor - TOUCHDOWN_PRELOAD_MM)
+        else:
+            floor = touch
         q = kinematics.ik(self.geom, p)       # raises before anything is touched
+        self._touch_z_mm = floor
+        self._floor_ms = now_ms
         self._foot_target_mm = p
         # P5.3.1: a target that follows the last one within its move time continues a
         # stream; the segment then ends at the stream's chord velocity, not at rest
-        now_ms = self.ticks * self.tick_ms
         end_v = (0.0, 0.0, 0.0)
         last = self._last_foot
         if last is not None and 0.0 < now_ms - last[0] < ms:
