@@ -75,6 +75,7 @@ class TransferResult:
     _drivers: dict = field(default_factory=dict, repr=False)
     _clocked: int = 0
     _answerer: int | None = None
+    _handed: set = field(default_factory=set, repr=False)   # the requests given to a slave
 
     @property
     def clocked_bytes(self) -> int:
@@ -241,12 +242,16 @@ class SpiWire:
         """Hand each request to the slave that received it (those in other processes, or
         those here); the ledger books each delivery, at once or when its verdict comes."""
         leg = res.cs + 1
-        for (c, d), dl in zip(res._requests, res.deliveries):
+        for k, ((c, d), dl) in enumerate(zip(res._requests, res.deliveries)):
+            if k in res._handed:
+                continue                       # given out at the start (booked when its
+                                               # verdict comes, or lost if the leg died)
             slave = self.slaves.get(d.cs) if d.cs is not None else None
             if slave is not None and bool(getattr(slave, "remote", False)) != remote:
                 continue
             if slave is None and remote:
                 continue                       # booked as lost with the slaves here
+            res._handed.add(k)
             t = self.ledger.offer(leg, "mosi")
             if slave is None:
                 dl.data, dl.frame_class, dl.result = b"", self.ledger.record(

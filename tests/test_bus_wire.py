@@ -205,3 +205,21 @@ def test_p4_2_master_clocking_the_wrong_byte_count():
     assert r.miso[17:] == b"\xff\xff"                    # the leg's register ran dry
     assert w.frame_ns == 136_000
     w.ledger.check()
+
+
+def test_a_frame_to_a_leg_that_dies_before_its_transfer_completes_is_booked_once():
+    """A leg in another process takes its frame when the transfer starts; if it dies
+    before the transfer completes, the frame is booked lost once (its verdict resolved
+    as the world buries the leg), not again when the wire completes the transfer."""
+    from mrowa.cluster.worldloop import RemoteLeg
+    w, _legs, links = rig()
+    remote = RemoteLeg(1, None, 0)
+    w.attach(0, remote)
+    res = w.start(0, links[0].request(C.Nop()), 0)
+    w.slaves.pop(0)                                  # the world's _leg_died
+    for d in remote.pending:
+        d.resolve(False, "lost: leg dead")
+    w.complete(res)
+    assert w.ledger.offered[(1, "mosi")] == 1 and w.ledger.offered[(1, "miso")] == 1
+    w.ledger.check()
+    assert w.ledger.reasons[(1, "mosi", "lost: leg dead")] == 1
