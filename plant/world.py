@@ -349,12 +349,15 @@ class World:
         its gear against these reproduces the joint's motion (tests/test_leg_joints.py)."""
         d = self.data
         dofs = self._leg_dofs
-        if d.nf != LEGS * JOINTS or d.ne:
-            raise RuntimeError(f"expected {LEGS * JOINTS} joint-friction rows first, got "
+        n = LEGS * JOINTS
+        # the joints' friction rows come first; a gear without friction has none
+        if d.ne or d.nf not in (0, n):
+            raise RuntimeError(f"expected {n} joint-friction rows first (or none), got "
                                f"ne {d.ne}, nf {d.nf}")
+        friction = d.efc_force[:n] if d.nf else 0.0
         m_jj = d.M[self._m_diag]
         torque = (m_jj * d.qacc[dofs] - d.qfrc_actuator[dofs] - d.qfrc_damper[dofs]
-                  - d.efc_force[:LEGS * JOINTS])
+                  - friction)
         return (m_jj - self._armature).reshape(LEGS, JOINTS), torque.reshape(LEGS, JOINTS)
 
     def foot_clearance(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

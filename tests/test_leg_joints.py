@@ -149,3 +149,14 @@ def test_bad_window_inputs_are_refused_naming_them(kw, field):
     with pytest.raises(ValueError, match=field):
         leg.start(0, (0.0,) * 3, (0.0,) * 3, args["load_inertia"], (0.0,) * 3, (0.0,) * 3,
                   clearance_m=kw.get("clearance_m", 0.0))
+
+
+def test_a_gear_without_friction_runs_windowed(tmp_path):
+    """[model.drive] friction_nm = 0: MuJoCo makes no friction rows, and the load is
+    everything but the motor and the damping."""
+    from mrowa.cluster import inprocess
+    from mrowa.cluster.options import RunOptions
+    sc = tmp_path / "frictionless.toml"
+    sc.write_text("[scenario]\nduration_s = 0.5\n[model.drive]\nfriction_nm = 0.0\n")
+    r = inprocess.run(RunOptions(scenario_path=str(sc)))
+    assert r["coupling"] == "windowed" and r["problems"] == [] and r["falls"] == 0
