@@ -78,3 +78,38 @@ def test_a_foot_switch_other_than_0_or_1_and_another_type_are_link_errors():
         nl.unpack_advance_leg_window(bytes(msg))
     with pytest.raises(nl.LinkError, match="expected message type"):
         nl.unpack_done_leg_window(nl.pack_advance_leg_window(a))
+
+
+@pytest.mark.parametrize("coupling", ["windowed", "tight"])
+def test_a_leg_that_answers_a_malformed_done_is_closed_and_booked_dead(tmp_path, coupling):
+    """A link error on the world's side (docs/node-link.md): the world closes that leg's
+    link, the leg is dead from then on, and the run says why, with no traceback."""
+    from mrowa.cluster.inprocess import LocalLink
+    from mrowa.cluster.leg_node import LegProcess
+    from mrowa.cluster.master_node import MasterNode, build
+    from mrowa.cluster.options import RunOptions
+    from mrowa.cluster.worldloop import WorldLoop
+    sc = tmp_path / "s.toml"
+    sc.write_text(f'[scenario]\nduration_s = 1.0\n[cluster]\ncoupling = "{coupling}"\n')
+    opts = RunOptions(scenario_path=str(sc))
+    master = MasterNode(build(opts))
+    links, closed = {}, []
+    for leg in range(1, 7):
+        p = LegProcess(leg, opts)
+        link = LocalLink(p.on_welcome, p.on_advance)
+        if leg == 3:
+            calls = [0]
+
+            def garbled(msg, on_advance=p.on_advance):
+                calls[0] += 1
+                out = on_advance(msg)
+                return out[:-1] if calls[0] == 40 else out     # one byte short
+            link = LocalLink(p.on_welcome, garbled)
+            link.close = lambda: closed.append(3)
+        links[leg] = (link, 0)
+    r = WorldLoop(opts, LocalLink(master.on_welcome, master.on_advance), links,
+                  lambda t, total: None).run()
+    assert closed                                    # at the error (and again at the end)
+    said = [p for p in r["problems"] if p.startswith("leg 3 ")]
+    assert len(said) == 1 and "broke its link" in said[0] and "the world closed it" in said[0], r["problems"]
+    assert r["dead_legs"] == [3], r["dead_legs"]

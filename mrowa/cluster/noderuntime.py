@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import signal
 import socket
+import sys
 from typing import Callable
 
 from mrowa.bus import nodelink
@@ -67,6 +68,12 @@ def serve(sock: socket.socket, hello: nodelink.Hello, on_welcome: Callable[[int,
             sock.send(on_advance(msg))
     except (BrokenPipeError, ConnectionResetError):
         return 0
+    except nodelink.LinkError as e:
+        # a message this node cannot take: it closes the link (docs/node-link.md), and
+        # the world books it dead
+        name = "master" if hello.kind == nodelink.KIND_MASTER else f"leg {hello.leg}"
+        print(f"{name}: link error: {e}", file=sys.stderr)
+        return 1
     finally:
         sock.close()
 

@@ -93,6 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"world: {e}", file=sys.stderr)
         return 2
+    except nodelink.LinkError as e:                # the master's (a leg's ends the leg)
+        print(f"world: link error: {e}", file=sys.stderr)
+        return 1
     except BrokenPipeError:
         # the launcher is gone (its end of our stdout closed); lockstep's `finally` has
         # told the nodes to shut down. Quiet the interpreter's last flush of stdout.

@@ -82,6 +82,7 @@ class RemoteLeg:
         self.pid = pid
         self.alive = True
         self.died_ns: int | None = None
+        self.link_error = ""             # why the world closed the link, if it did
         self.miso = b""                  # what it drives in the transfers being completed
         self.register = b""              # its data register before the ticks in `loaded` ...
         self.loaded: list[tuple[int, bytes]] = []   # ... and as it loaded it since (tick, bytes)
@@ -462,24 +463,39 @@ class WorldLoop:
             if not data:
                 self._leg_died(leg, t0)
                 continue
+            try:
+                tq, q_ref, verdicts, registers = self._unpack_done_leg(data, t0, t1, n)
+            except nodelink.LinkError as e:
+                # a link error: the receiver closes the link (docs/node-link.md), and
+                # the leg is dead from here on
+                leg.link_error = str(e)
+                leg.sock.close()
+                self._leg_died(leg, t0)
+                continue
             if self.load is None:
-                tq, q_ref, _flags, verdicts, miso = nodelink.unpack_done_leg_fast(data)
                 leg.torque[0] = tq
-                registers = [(t0, miso)] if miso else ()    # empty: unchanged
             else:
-                d = nodelink.unpack_done_leg_window(data)
-                if len(d.torque_nm) != n:
-                    raise nodelink.LinkError(f"leg {leg.leg}: DONE_LEG_WINDOW has "
-                                             f"{len(d.torque_nm)} torques for {n} quanta")
-                tq, q_ref, verdicts, registers = d.torque_nm, d.q_ref_rad, d.verdicts, d.registers
                 leg.torque = tq
-                if any(not t0 <= t < t1 for t, _ in registers):
-                    raise nodelink.LinkError(f"leg {leg.leg}: a data register loaded outside "
-                                             f"the window [{t0}, {t1}) ns")
             leg.verdicts = verdicts
             leg.q_ref = q_ref
             leg.loaded.extend(registers)
         self._lap("legs")
+
+    def _unpack_done_leg(self, data: bytes, t0: int, t1: int, n: int):
+        """A leg's DONE, checked against its window: (torques, reference angles,
+        verdicts, register changes); LinkError if it does not fit."""
+        if self.load is None:
+            tq, q_ref, _flags, verdicts, miso = nodelink.unpack_done_leg_fast(data)
+            return tq, q_ref, verdicts, ([(t0, miso)] if miso else ())   # empty: unchanged
+        d = nodelink.unpack_done_leg_window(data)
+        if len(d.torque_nm) != n:
+            raise nodelink.LinkError(f"DONE_LEG_WINDOW has {len(d.torque_nm)} torques for "
+                                     f"{n} quanta")
+        ticks = [t for t, _ in d.registers]
+        if any(not t0 <= t < t1 for t in ticks) or ticks != sorted(ticks):
+            raise nodelink.LinkError(f"DONE_LEG_WINDOW: data register changes not in order "
+                                     f"within the window [{t0}, {t1}) ns")
+        return d.torque_nm, d.q_ref_rad, d.verdicts, d.registers
 
     def _leg_died(self, leg: RemoteLeg, t_ns: int) -> None:
         """A leg process is gone: its board is dead, its motors unpowered, and it drives
@@ -507,8 +523,13 @@ class WorldLoop:
             if not leg.alive and i not in self.reported_dead:
                 self.reported_dead.add(i)
                 who = f"pid {leg.pid}" if leg.pid else "before its HELLO"
-                self.problems.append(f"leg {i} ({who}) died: its link closed at "
-                                     f"t = {leg.died_ns / 1e9:.3f} s")
+                if leg.link_error:
+                    self.problems.append(f"leg {i} ({who}) broke its link at t = "
+                                         f"{leg.died_ns / 1e9:.3f} s ({leg.link_error}); "
+                                         f"the world closed it")
+                else:
+                    self.problems.append(f"leg {i} ({who}) died: its link closed at "
+                                         f"t = {leg.died_ns / 1e9:.3f} s")
 
     # -- physics ----------------------------------------------------------------------
 
