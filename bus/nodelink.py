@@ -260,7 +260,7 @@ def unpack_done_leg(data: bytes) -> DoneLeg:
     return DoneLeg(v[0:3], v[3:6], v[6], verdicts, miso)
 
 
-# -- leg, windowed coupling (docs/node-link.md "Windowed coupling") -----------------------
+# -- leg, windowed coupling (docs/node-link.md "Time and coupling") -----------------------
 
 @dataclass
 class AdvanceLegWindow:

@@ -93,7 +93,7 @@ class LegFirmware:
         self.motion = [MotionQueue(float(p)) for p in self.position]
         self.at_limit = [False] * JOINTS
         self._last_foot = None          # (time ms, q rad) of the last foot target: P5.3.1
-        self._touch_z_mm = None         # foot z (O_i) where the switch last closed: P5.3.2
+        self._touch_z_mm = None         # P5.3.2's floor: foot z (O_i) where the switch closed, sunk since
         self._floor_ms = 0.0            # when that floor last moved (or was last asked to)
         self._foot_target_mm = None     # the foot target being followed (O_i, as taken)
         self._target_while_off = [None] * JOINTS   # (counts, ms) commanded with torque off
@@ -228,7 +228,7 @@ class LegFirmware:
             # and the standing feet follow the body's lift
             dt_ms = min(now_ms - self._floor_ms, ms)
             floor = max(p[2], touch - TOUCHDOWN_SINK_MM_PER_S * 1e-3 * dt_ms)
-            p = (p[0], p[1], floor - TOUCHDOWN_PRELOAD_MM)
+            p = (p[0], p[1], max(p[2], floor - TOUCHDOWN_PRELOAD_MM))
         else:
             floor = touch
         q = kinematics.ik(self.geom, p)       # raises before anything is touched

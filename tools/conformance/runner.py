@@ -16,7 +16,7 @@ from mrowa.tools.conformance.nodeproc import DEFAULT_COMMAND, NodeGone, NodeUnde
 from mrowa.tools.conformance.scoreboard import Scoreboard
 
 QUANTUM_NS = 1_000_000
-WINDOW_NS = 10_000_000          # windowed coupling: the cluster's default window (one frame period)
+WINDOW_NS = 10_000_000          # windowed coupling: the longest window the cluster allows (half a gait tick)
 COUPLINGS = ("windowed", "tight")
 
 
