@@ -29,8 +29,9 @@ RESULT_PREFIX = "result "
 
 def greet(links: list[socket.socket]) -> tuple[socket.socket, dict[int, tuple[socket.socket, int]]]:
     """Each node's HELLO on its link, links in the launcher's order (the master, then
-    legs 1..6). A leg whose link closes before its HELLO (killed during start-up) is a
-    dead leg from the start, pid 0; the run goes on without it, as it would later."""
+    legs 1..6). A leg whose link closes before its HELLO (killed during start-up), or
+    that says none in HELLO_TIMEOUT_S, is a dead leg from the start, pid 0, its link
+    closed; the run goes on without it, as it would later."""
     legs: dict[int, tuple[socket.socket, int]] = {}
     master = None
     for k, conn in enumerate(links):
@@ -42,7 +43,9 @@ def greet(links: list[socket.socket]) -> tuple[socket.socket, dict[int, tuple[so
         conn.settimeout(None)
         if not data:
             if k == 0:
-                raise nodelink.LinkError("the master closed its link before its HELLO")
+                raise nodelink.LinkError(f"the master closed its link, or said no HELLO in "
+                                         f"{HELLO_TIMEOUT_S:g} s")
+            conn.close()                   # a late HELLO would be taken for its DONE
             legs[k] = (conn, 0)
             continue
         hello = nodelink.unpack_hello(data)
