@@ -92,6 +92,10 @@ class LegJoints:
         self._body_rate = float(clearance_rate_m_s)
         self._since_s = 0.0
         for j in range(JOINTS):
+            for name, v in (("angle", q[j]), ("velocity", qd[j]), ("load torque", load_nm[j]),
+                            ("load rate", load_rate_nm_s[j])):
+                if not math.isfinite(v):
+                    raise ValueError(f"joint {j + 1}: {name} {v!r} (must be finite)")
             self.q[j] = self._q0[j] = float(q[j])
             self.qd[j] = float(qd[j])
             g = float(clearance_per_rad[j])

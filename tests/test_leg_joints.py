@@ -142,12 +142,17 @@ def test_the_foot_switch_follows_the_predicted_clearance():
 
 @pytest.mark.parametrize("kw, field", [({"load_inertia": (math.nan, 0.0, 0.0)}, "load inertia"),
                                        ({"load_inertia": (-1.0, 0.0, 0.0)}, "load inertia"),
+                                       ({"q": (0.0, math.nan, 0.0)}, "joint 2: angle"),
+                                       ({"qd": (0.0, 0.0, math.inf)}, "joint 3: velocity"),
+                                       ({"load": (math.nan, 0.0, 0.0)}, "joint 1: load torque"),
+                                       ({"rate": (0.0, -math.inf, 0.0)}, "joint 2: load rate"),
                                        ({"clearance_m": math.inf}, "foot clearance")])
 def test_bad_window_inputs_are_refused_naming_them(kw, field):
-    args = {"load_inertia": (0.0,) * 3, **kw}
+    args = {"q": (0.0,) * 3, "qd": (0.0,) * 3, "load_inertia": (0.0,) * 3, "load": (0.0,) * 3,
+            "rate": (0.0,) * 3, **kw}
     leg = LegJoints(4e-3, 0.0, 0.0)
     with pytest.raises(ValueError, match=field):
-        leg.start(0, (0.0,) * 3, (0.0,) * 3, args["load_inertia"], (0.0,) * 3, (0.0,) * 3,
+        leg.start(0, args["q"], args["qd"], args["load_inertia"], args["load"], args["rate"],
                   clearance_m=kw.get("clearance_m", 0.0))
 
 
