@@ -43,7 +43,10 @@ class GaitConfig:
 COUPLINGS = ("windowed", "tight")
 LOAD_RULES = ("hold", "mean", "extrapolate")
 CONTACT_RULES = ("predict", "hold")
-DEFAULT_WINDOW_NS = 5_000_000
+# the longest window the master allows (half its 20 ms gait tick): on the flat walk, the
+# turn and the default course as close to the tight reference as 2 and 5 ms, and the
+# fastest (docs/cluster.md, python -m mrowa.tools.coupling_study)
+DEFAULT_WINDOW_NS = 10_000_000
 
 
 @dataclass(frozen=True)

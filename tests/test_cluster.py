@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from mrowa.scenario import DEFAULT_WINDOW_NS
+
 FLAT = """
 [scenario]
 name = "flat"
@@ -50,7 +52,7 @@ def test_same_seed_same_digest_and_another_seed_another_with_faults(short_walk):
     c = mrowa_run(short_walk, "--seed", "8", "--ber", "1e-3")
     for code, res, err in (a, b, c):
         assert res is not None, err
-        assert res["coupling"] == "windowed" and res["window_ns"] == 5_000_000
+        assert res["coupling"] == "windowed" and res["window_ns"] == DEFAULT_WINDOW_NS
     assert a[1]["digest"] == b[1]["digest"]
     assert c[1]["digest"] != a[1]["digest"]
     assert a[1]["ledger"]["totals"]["corrupted_rejected"] > 0
@@ -140,26 +142,21 @@ def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
         assert (tmp_path / f).stat().st_size > 0
 
 
-@pytest.mark.xfail(strict=True, reason="with body levelling (issue 14) 12 of 8645 ticks dip below "
-                   "zero, the least -11.4 mm: two or three feet touch, the others stand 1-1.5 mm "
-                   "off the ground (docs/cluster.md); levelling off, 42 ticks, -58.7 mm")
 def test_default_scenario_stability_margin_never_below_zero(default_course):
-    """The wave gait over the step and the ramp (five feet down), with the leg stopping a
-    landing foot at its switch (P5.3.2): measured 0 of 8796 ticks, at least 4.3 mm, before
-    the body was levelled. Strict: once the margin holds again, this says so."""
+    """The wave gait over the step and the ramp (five feet down), the leg stopping a
+    landing foot at its switch and its floor sinking no faster than the body's lift
+    (P5.3.2), the body level: measured 0 of 9001 ticks, at least 20.1 mm (tight
+    coupling: 0, 1.1 mm)."""
     r = default_course[0].result
     assert r["stability_ticks_below_zero"] == 0, (r["stability_ticks_below_zero"], r["stability_ticks"])
     assert r["min_stability_margin_mm"] >= 0.0, r["min_stability_margin_mm"]
 
 
-@pytest.mark.xfail(strict=True, reason="with the lowering's ground expected on the standing "
-                   "feet's plane (issue 14) the master stops the walk at 154.8 s (leg 1 failed "
-                   "its link, heading 16.9 deg); it climbed before, and does with a 3 mm margin "
-                   "or the plane capped at the highest foot, which tilt the default course "
-                   "2.3-2.5 deg (docs/imu.md)")
 def test_the_course_is_climbed_from_a_start_10_mm_back():
-    """The course is one trajectory of a chaotic walk; the tripod lost it from here (the
-    footholds ran away at the ramp's foot and the master stopped the walk)."""
+    """The course is one trajectory of a chaotic walk; from here the master once stopped
+    the walk on the ramp (a foot held at its reach's edge had its targets rejected), and
+    then stalled there (the standing feet could not raise the body: P5.3.2's floor did
+    not sink). Measured: up, 2 ticks below zero, the least −1.2 mm."""
     from mrowa.tools.course_matrix import CLIMBED_MM, course_point
     r = course_point({"start_mm": -10.0, "seed": 1})
     assert r["problems"] == [] and r["falls"] == 0, r
