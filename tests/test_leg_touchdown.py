@@ -51,15 +51,14 @@ def test_without_the_stop_the_move_runs_on_into_the_ground(monkeypatch):
     assert any(j.overcurrent for j in run.node.status().joints)
 
 
-def test_a_standing_foot_sinks_no_faster_than_the_sink_rate_and_lift_off_ends_it():
+def test_a_standing_foot_is_held_at_its_floor_and_lift_off_ends_it():
     run = landed(-130.0)
     fw = run.node.firmware
     touch = fw._touch_z_mm
-    run.node.command(FootTarget(100.0, 5.0, -120.0, 200))        # accepted, but held up:
-    run.run(400)                                                 # 5 mm/s over its 200 ms
-    sink = servo.TOUCHDOWN_SINK_MM_PER_S * 0.2
-    assert sink == pytest.approx(1.0)
-    assert foot_z(fw.seek) == pytest.approx(touch - sink, abs=0.3)
+    run.node.command(FootTarget(100.0, 5.0, -120.0, 200))        # accepted, but held up
+    run.run(400)
+    assert fw._touch_z_mm == touch
+    assert foot_z(fw.seek) == pytest.approx(touch, abs=0.3)
     assert np.allclose(kinematics.fk(LEG, [c / COUNTS_PER_RAD for c in fw.seek])[:2],
                        (100.0, 5.0), atol=0.3)
     run.node.command(FootTarget(100.0, 0.0, -95.0, 300))         # lift off
@@ -75,24 +74,37 @@ def test_a_landing_aimed_at_the_ground_is_left_alone():
     assert foot_z(fw.seek) == pytest.approx(-104.0, abs=0.3)
 
 
-def test_a_stream_of_targets_below_the_ground_sinks_the_foot_at_the_sink_rate():
-    """The master's stream (a target every 20 ms, each a 40 ms move) asking 15 mm below
-    the touchdown: the floor follows down 5 mm/s, as the body's lift asks of a standing
-    foot (the first target's allowance is its whole move, 40 ms); a target above the
-    floor is taken as sent."""
+def _stream(run, z_of_k, n=20):
+    for k in range(n):                                           # every 20 ms, 40 ms moves
+        run.node.command(FootTarget(100.0, 0.0, z_of_k(k), 40))
+        run.run(20)
+
+
+def test_a_stream_going_down_sinks_the_floor_at_the_sink_rate():
+    """The master's stream as the body's lift asks it of a standing foot: each target
+    0.3 mm lower than the last, 20 ms apart. The floor follows, 5 mm/s (0.1 mm a
+    target): the first target is above the landing's, so it asks nothing."""
     run = landed(-130.0)
     fw = run.node.firmware
     touch = fw._touch_z_mm
-    for _ in range(20):                                          # 0.4 s
-        run.node.command(FootTarget(100.0, 0.0, touch - 15.0, 40))
-        run.run(20)
+    _stream(run, lambda k: touch - 0.3 * (k + 1))
     rate = servo.TOUCHDOWN_SINK_MM_PER_S * 1e-3
-    assert fw._touch_z_mm == pytest.approx(touch - rate * (40 + 19 * 20), abs=1e-9)
+    assert fw._touch_z_mm == pytest.approx(touch - rate * 20 * 19, abs=1e-9)
     assert foot_z(fw.seek) == pytest.approx(fw._touch_z_mm, abs=0.3)
-    # the stand's block does not give (a body would rise): pressed 2 mm, still standing
-    st = run.node.status()
+    st = run.node.status()            # the stand's block does not give (a body would rise)
     assert st.foot_contact and not any(j.overcurrent for j in st.joints)
     floor = fw._touch_z_mm
-    run.node.command(FootTarget(100.0, 0.0, floor + 2.0, 40))
+    run.node.command(FootTarget(100.0, 0.0, floor + 2.0, 40))    # up: taken as sent
     run.run(100)
     assert foot_z(fw.seek) == pytest.approx(floor + 2.0, abs=0.3)
+
+
+def test_a_target_that_stays_below_the_floor_does_not_press_the_foot_on():
+    """A robot put down on uneven ground, its targets the plan's: a foot on higher ground
+    stays where it landed (a floor that sank toward them would tip the body)."""
+    run = landed(-130.0)
+    fw = run.node.firmware
+    touch = fw._touch_z_mm
+    _stream(run, lambda k: touch - 15.0)
+    assert fw._touch_z_mm == pytest.approx(touch - 0.0, abs=1e-9)
+    assert foot_z(fw.seek) == pytest.approx(touch, abs=0.3)

@@ -95,6 +95,7 @@ class LegFirmware:
         self._last_foot = None          # (time ms, q rad) of the last foot target: P5.3.1
         self._touch_z_mm = None         # P5.3.2's floor: foot z (O_i) where the switch closed, sunk since
         self._floor_ms = 0.0            # when that floor last moved (or was last asked to)
+        self._asked_z_mm = None         # the z the last foot target asked for
         self._foot_target_mm = None     # the foot target being followed (O_i, as taken)
         self._target_while_off = [None] * JOINTS   # (counts, ms) commanded with torque off
         self._current_zero = scale.zero_counts
@@ -221,19 +222,23 @@ class LegFirmware:
         self._check_motion_allowed()
         touch = self._touch_z_mm
         now_ms = self.ticks * self.tick_ms
+        asked_z = p[2]
         if touch is not None and p[2] < touch - TOUCHDOWN_PRELOAD_MM:
-            # P5.3.2: standing on the ground, the foot is pressed no faster than the
-            # sink rate, over the time since the last target or this move's, the
-            # shorter: a foot that landed early (a step, a slope) stays where it landed,
-            # and the standing feet follow the body's lift
+            # P5.3.2: standing on the ground, the floor follows the targets down as far
+            # as they went down since the last one, no faster than the sink rate over
+            # that time (or this move's, the shorter): a foot that landed early (a step,
+            # a slope) stays where it landed, and the standing feet follow the body's
+            # lift; a target that stays below the floor does not press the foot on
             dt_ms = min(now_ms - self._floor_ms, ms)
-            floor = max(p[2], touch - TOUCHDOWN_SINK_MM_PER_S * 1e-3 * dt_ms)
+            down = 0.0 if self._asked_z_mm is None else max(0.0, self._asked_z_mm - p[2])
+            floor = max(p[2], touch - min(down, TOUCHDOWN_SINK_MM_PER_S * 1e-3 * dt_ms))
             p = (p[0], p[1], max(p[2], floor - TOUCHDOWN_PRELOAD_MM))
         else:
             floor = touch
         q = kinematics.ik(self.geom, p)       # raises before anything is touched
         self._touch_z_mm = floor
         self._floor_ms = now_ms
+        self._asked_z_mm = asked_z
         self._foot_target_mm = p
         # P5.3.1: a target that follows the last one within its move time continues a
         # stream; the segment then ends at the stream's chord velocity, not at rest
