@@ -88,3 +88,46 @@ def test_the_expectation_is_set_once_per_lowering():
     seg = fh._lowering[0]
     fh.adjust(1, NEUTRAL, seg, 0.5, 50_000_000)
     assert fh.offset_mm[0] == first
+
+
+def _takes(leg, p):
+    try:
+        kinematics.ik(LEGS[leg - 1], p)
+        return True
+    except kinematics.KinematicsError:
+        return False
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-80.0, 150.0), st.floats(-150.0, 150.0), st.floats(-150.0, 100.0),
+       st.integers(1, 6))
+def test_a_target_pulled_back_is_one_the_leg_takes_as_the_frame_carries_it(dx, dy, dz, leg):
+    """Pulled back from beyond the reach, the target is inside it after rounding to the
+    frame's 0.1 mm (the leg's own check, P4.7): found within a hair of the edge, the
+    unrounded point could round to beyond it, and the leg reject it as UNREACHABLE."""
+    fh = Footholds(LEGS)
+    far = NEUTRAL + np.array([dx, dy, dz])
+    out = fh.reachable(leg, far, NEUTRAL)
+    assert _takes(leg, C.foot_mm_as_sent(out))
+    assert np.allclose(out, C.foot_mm_as_sent(out))          # and it is what is sent
+
+
+def test_the_edge_found_without_rounding_can_round_to_beyond_it():
+    """Why: the bisection on unrounded points stops within 0.01 mm of the edge, and at
+    some edges the 0.1 mm rounding lands outside (found on the default course's ramp)."""
+    outside = 0
+    for dx in np.linspace(-80.0, 150.0, 6):
+        for dy in np.linspace(-150.0, 150.0, 5):
+            for dz in np.linspace(-150.0, 100.0, 5):
+                far = NEUTRAL + np.array([dx, dy, dz])
+                if _takes(1, far):
+                    continue
+                lo, hi = 0.0, 1.0
+                for _ in range(12):
+                    mid = 0.5 * (lo + hi)
+                    if _takes(1, NEUTRAL + (far - NEUTRAL) * mid):
+                        lo = mid
+                    else:
+                        hi = mid
+                outside += not _takes(1, C.foot_mm_as_sent(NEUTRAL + (far - NEUTRAL) * lo))
+    assert outside > 0

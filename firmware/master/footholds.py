@@ -137,7 +137,8 @@ class Footholds:
 
     def reachable(self, leg: int, target: np.ndarray, p_plan: np.ndarray) -> np.ndarray:
         """Never send what the leg cannot take: pull the target back toward `p_plan`
-        (which the leg can reach) until IK accepts it as the frame carries it (0.1 mm:
+        (which the leg can reach) until IK accepts it as the frame carries it, and
+        return it so (0.1 mm:
         a target found within a hair of the reach's edge can round to beyond it, and
         a foot held at its edge then has every target rejected)."""
         geom = self.legs[leg - 1]
@@ -149,7 +150,7 @@ class Footholds:
             except kinematics.KinematicsError:
                 return False
         if takes(target):
-            return target
+            return np.array(C.foot_mm_as_sent(target))
         lo, hi = 0.0, 1.0                            # fraction of the adjustment kept
         for _ in range(12):
             mid = 0.5 * (lo + hi)
