@@ -127,30 +127,26 @@ class NodeUnderTest:
         return data
 
     def advance(self, a: nodelink.AdvanceLeg) -> nodelink.DoneLeg:
-        try:
-            self.sock.send(nodelink.pack_advance_leg(a))
-        except OSError as e:
-            raise NodeGone(f"link error: {e}") from None
-        try:
-            d = nodelink.unpack_done_leg(self._recv())
-        except nodelink.LinkError as e:
-            raise NodeGone(f"bad DONE_LEG: {e}") from None
-        if len(d.verdicts) != len(a.frames):
-            raise NodeGone(f"DONE_LEG has {len(d.verdicts)} verdicts for {len(a.frames)} frames")
-        return d
+        return self._trade(nodelink.pack_advance_leg(a), nodelink.unpack_done_leg, "DONE_LEG",
+                           len(a.frames))
 
     def advance_window(self, a: nodelink.AdvanceLegWindow) -> nodelink.DoneLegWindow:
         """Windowed coupling: ADVANCE_LEG_WINDOW out, DONE_LEG_WINDOW back."""
+        return self._trade(nodelink.pack_advance_leg_window(a), nodelink.unpack_done_leg_window,
+                           "DONE_LEG_WINDOW", len(a.frames))
+
+    def _trade(self, msg: bytes, unpack, name: str, frames: int):
+        """One ADVANCE out, its DONE back: a verdict for each of its frames."""
         try:
-            self.sock.send(nodelink.pack_advance_leg_window(a))
+            self.sock.send(msg)
         except OSError as e:
             raise NodeGone(f"link error: {e}") from None
         try:
-            d = nodelink.unpack_done_leg_window(self._recv())
+            d = unpack(self._recv())
         except nodelink.LinkError as e:
-            raise NodeGone(f"bad DONE_LEG_WINDOW: {e}") from None
-        if len(d.verdicts) != len(a.frames):
-            raise NodeGone(f"DONE_LEG_WINDOW has {len(d.verdicts)} verdicts for {len(a.frames)} frames")
+            raise NodeGone(f"bad {name}: {e}") from None
+        if len(d.verdicts) != frames:
+            raise NodeGone(f"{name} has {len(d.verdicts)} verdicts for {frames} frames")
         return d
 
     def _kill(self) -> None:
