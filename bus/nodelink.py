@@ -47,6 +47,10 @@ _XFER = struct.Struct("<BBH")            # cs addressed, cs_mask driven low, len
 _LEN = struct.Struct("<H")
 
 MAX_MESSAGE = 65536
+# the most UART bytes the world lets wait for an idle master before it wakes it for them
+# (an ADVANCE_MASTER carries these and at most one quantum's more: far below MAX_MESSAGE
+# at any baud the host link takes, 3 Mbaud being 300 bytes a millisecond)
+UART_BLOCK_MAX = 16384
 
 
 class LinkError(ValueError):

@@ -21,6 +21,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from mrowa.cluster import liveness
+from mrowa.cluster.liveness import NodeFailed
 from mrowa.cluster.options import RunOptions
 from mrowa.errors import CheckFailed, Terminated
 
@@ -150,13 +152,24 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None) -> RunOut
         config = None
         if on_start is not None:
             on_start(procs)
-        first_frame, result_text = _watch(world, procs, bar, RESULT_PREFIX, on_truth)
+        try:
+            first_frame, result_text = _watch(world, bar, RESULT_PREFIX, opts, on_truth)
+        except NodeFailed as e:          # the world itself stopped answering
+            bar.close()
+            exits = _reap(procs, force=True, grace_s=0.0)
+            return RunOutcome(liveness.failed_result(opts, [str(e)], ["world"]), exits,
+                              time.monotonic() - t_wall0, None)
         bar.close()
+        result = json.loads(result_text) if result_text is not None else None
+        # a node the world found hung may be stopped: it takes no SHUTDOWN
+        hung = set(result.get("unresponsive", ())) if result else set()
+        for name, p in zip(NODE_NAMES, procs):
+            if name in hung and p.poll() is None:
+                p.kill()
         exits = _reap(procs)
-        if result_text is None:
+        if result is None:
             raise CheckFailed("the world ended without a result: "
                               + "; ".join(e.describe() for e in exits if e.returncode))
-        result = json.loads(result_text)
         return RunOutcome(result, exits, time.monotonic() - t_wall0,
                           first_frame - t_wall0 if first_frame is not None else None)
     except BaseException:
@@ -171,11 +184,17 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None) -> RunOut
             os.close(config)
 
 
-def _watch(world: subprocess.Popen, procs: list[subprocess.Popen], bar: Progress,
-           result_prefix: str, on_truth=None) -> tuple[float | None, str | None]:
+def _watch(world: subprocess.Popen, bar: Progress, result_prefix: str, opts: RunOptions,
+           on_truth=None) -> tuple[float | None, str | None]:
     """Follow the world's lines until its stdout closes (it exited): progress, the first
     SPI frame, the truth lines (handed to `on_truth`) and the result. Returns (the
-    monotonic time of the first frame, the result's JSON)."""
+    monotonic time of the first frame, the result's JSON).
+
+    The world is held to a deadline as it holds the nodes (cluster/liveness.py), one
+    grace longer than its own, so a node it waits for is named by the world: its first
+    line within the start-up deadline, then each within twice the grace past the
+    slowest gap seen; once its loop has ended ("finishing": the books, the plots) it
+    has the start-up deadline again. A world that misses it is a NodeFailed."""
     from mrowa.host.truth import TAG, parse_line
     sel = selectors.DefaultSelector()
     sel.register(world.stdout, selectors.EVENT_READ)
@@ -183,8 +202,21 @@ def _watch(world: subprocess.Popen, procs: list[subprocess.Popen], bar: Progress
     first_frame = None
     result = None
     prefix = result_prefix.encode()
+    t_ns = 0
+    phase = "start"                       # "run" from the first frame, then "finishing"
+    slowest = 0.0
+    last = time.monotonic()
     while True:
-        for _key, _ in sel.select(timeout=0.5):
+        limit = {"start": opts.startup_deadline_s + 2 * opts.deadline_s,
+                 "run": 2 * opts.deadline_s + slowest}.get(phase, opts.startup_deadline_s)
+        ready = sel.select(timeout=max(0.0, last + limit - time.monotonic()))
+        now = time.monotonic()
+        if not ready:
+            raise NodeFailed.stopped("the world", t_ns, limit)
+        if phase == "run":
+            slowest = max(slowest, now - last)
+        last = now
+        for _key, _ in ready:
             chunk = os.read(world.stdout.fileno(), 1 << 16)
             if not chunk:
                 sel.unregister(world.stdout)
@@ -198,9 +230,13 @@ def _watch(world: subprocess.Popen, procs: list[subprocess.Popen], bar: Progress
                     continue
                 parts = line.split()
                 if len(parts) == 3 and parts[0] == b"progress":
-                    bar.update(int(parts[1]), int(parts[2]))
+                    t_ns = int(parts[1])
+                    bar.update(t_ns, int(parts[2]))
+                elif parts == [b"finishing"]:
+                    phase = "finishing"
                 elif parts == [b"first-frame"] and first_frame is None:
                     first_frame = time.monotonic()
+                    phase = "run"
                 elif parts[:1] == [TAG] and on_truth is not None:
                     truth = parse_line(line)
                     if truth is not None:

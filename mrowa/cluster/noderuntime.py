@@ -11,10 +11,7 @@ import sys
 from typing import Callable
 
 from mrowa.bus import nodelink
-
-# Node-link messages are a few hundred bytes; a 64 KiB buffer per recv() costs a large
-# allocation every quantum. A longer message would be truncated and then fail to parse.
-RECV_MAX = 4096
+from mrowa.cluster.liveness import recv_message
 
 
 def connect(path: str) -> socket.socket:
@@ -54,12 +51,12 @@ def serve(sock: socket.socket, hello: nodelink.Hello, on_welcome: Callable[[int,
     signal.signal(signal.SIGTERM, lambda *_: os._exit(0))
     try:
         sock.send(nodelink.pack_hello(hello))
-        welcome = sock.recv(RECV_MAX)
+        welcome = recv_message(sock)
         if not welcome:
             return 0
         on_welcome(*nodelink.unpack_welcome(welcome))
         while True:
-            msg = sock.recv(RECV_MAX)
+            msg = recv_message(sock)
             if not msg:
                 return 0            # the world closed the link
             kind = nodelink.message_type(msg)

@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from mrowa import scenario as scenario_mod
+from mrowa.cluster import liveness
 from mrowa.errors import InputError
 
 
@@ -26,6 +27,10 @@ class RunOptions:
     realtime: bool = False
     host_port: int | None = None         # the world's Bluetooth bridge on 127.0.0.1 (--dashboard)
     coupling: str | None = None          # "windowed" / "tight"; None: the scenario's [cluster]
+    # liveness, wall time (cluster/liveness.py): an answer within deadline_s past the
+    # slowest seen, every HELLO within startup_deadline_s
+    deadline_s: float = liveness.DEFAULT_GRACE_S
+    startup_deadline_s: float = liveness.DEFAULT_STARTUP_S
 
     def scenario(self) -> scenario_mod.Scenario:
         if self.scenario_path is None:
@@ -46,6 +51,10 @@ class RunOptions:
                 lookup(self.crc)
             except InputError as e:
                 raise InputError(f"argument --crc: {e}") from None
+        for name, v in (("--deadline", self.deadline_s), ("--startup-deadline", self.startup_deadline_s)):
+            if not 0.0 < v <= liveness.MAX_DEADLINE_S:        # NaN fails this too
+                raise InputError(f"argument {name}: must be a wall time in (0, {liveness.MAX_DEADLINE_S:g}] s, "
+                                 f"got {v:g}")
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -94,7 +103,8 @@ class RunOptions:
                  "duration_s": (int, float, type(None)), "ber": (int, float, type(None)),
                  "crc": (str, type(None)), "out_dir": (str, type(None)),
                  "vcd": (bool,), "realtime": (bool,), "host_port": (int, type(None)),
-                 "coupling": (str, type(None))}
+                 "coupling": (str, type(None)),
+                 "deadline_s": (int, float), "startup_deadline_s": (int, float)}
         for k, v in raw.items():
             if not isinstance(v, types[k]) or (isinstance(v, bool) and bool not in types[k]):
                 raise InputError(f"{path}: key '{k}': wrong type {type(v).__name__}")

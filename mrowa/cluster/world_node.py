@@ -17,34 +17,40 @@ import json
 import os
 import socket
 import sys
+import time
 
 from mrowa.bus import nodelink
+from mrowa.cluster import liveness
+from mrowa.cluster.liveness import NodeFailed
 from mrowa.cluster.options import RunOptions
 from mrowa.cluster.worldloop import lockstep
 from mrowa.errors import InputError
 
-HELLO_TIMEOUT_S = 60.0
 RESULT_PREFIX = "result "
 
 
-def greet(links: list[socket.socket]) -> tuple[socket.socket, dict[int, tuple[socket.socket, int]]]:
+def greet(links: list[socket.socket], startup_s: float,
+          started: float) -> tuple[socket.socket, dict[int, tuple[socket.socket, int]]]:
     """Each node's HELLO on its link, links in the launcher's order (the master, then
-    legs 1..6). A leg whose link closes before its HELLO (killed during start-up), or
-    that says none in HELLO_TIMEOUT_S, is a dead leg from the start, pid 0, its link
-    closed; the run goes on without it, as it would later."""
+    legs 1..6), all by `startup_s` after `started` (monotonic). A leg whose link closes
+    before its HELLO (killed during start-up) is a dead leg from the start, pid 0, its
+    link closed; the run goes on without it, as it would later. A master that does so,
+    and any node still silent at the deadline, is a NodeFailed: no run."""
     legs: dict[int, tuple[socket.socket, int]] = {}
     master = None
     for k, conn in enumerate(links):
-        conn.settimeout(HELLO_TIMEOUT_S)
+        name = "master" if k == 0 else f"leg {k}"
+        conn.settimeout(max(1e-3, started + startup_s - time.monotonic()))
         try:
-            data = conn.recv(nodelink.MAX_MESSAGE)
+            data = liveness.recv_message(conn)
+        except TimeoutError:
+            raise NodeFailed.no_hello(name, startup_s) from None
         except OSError:
             data = b""
         conn.settimeout(None)
         if not data:
             if k == 0:
-                raise nodelink.LinkError(f"the master closed its link, or said no HELLO in "
-                                         f"{HELLO_TIMEOUT_S:g} s")
+                raise NodeFailed.closed("master", None)
             conn.close()                   # a late HELLO would be taken for its DONE
             legs[k] = (conn, 0)
             continue
@@ -61,8 +67,15 @@ def greet(links: list[socket.socket]) -> tuple[socket.socket, dict[int, tuple[so
     return master, legs
 
 
-def run(opts: RunOptions, links: list[socket.socket], progress, truth=None) -> dict:
-    master, legs = greet(links)
+def run(opts: RunOptions, links: list[socket.socket], progress, truth=None,
+        started: float | None = None) -> dict:
+    try:
+        master, legs = greet(links, opts.startup_deadline_s,
+                             time.monotonic() if started is None else started)
+    except NodeFailed as e:
+        for conn in links:
+            conn.close()                   # the nodes that did say HELLO end with their link
+        return liveness.failed_result(opts, [str(e)], [e.node] if e.hung else [])
     return lockstep(opts, master, legs, progress, watch_parent=True, truth=truth)
 
 
@@ -71,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config-fd", type=int, required=True)
     p.add_argument("--link-fds", required=True, help="comma-separated descriptors, one a node")
     args = p.parse_args(argv)
+    started = time.monotonic()
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the launcher owns Ctrl-C
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(3))
@@ -92,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         if opts.host_port is not None:            # a dashboard watches: the truth for it
             from mrowa.host.truth import Truth, format_line
             truth = lambda gt: line(format_line(Truth.of(gt)))   # noqa: E731
-        result = run(opts, links, progress, truth)
+        result = run(opts, links, progress, truth, started)
     except InputError as e:
         print(f"world: {e}", file=sys.stderr)
         return 2

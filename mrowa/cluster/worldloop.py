@@ -32,7 +32,8 @@ import numpy as np
 from mrowa.bus import nodelink
 from mrowa.bus.ledger import Ledger
 from mrowa.bus.spi import SpiWire
-from mrowa.cluster import runsetup
+from mrowa.cluster import liveness, runsetup
+from mrowa.cluster.liveness import NodeFailed
 from mrowa.cluster.options import RunOptions
 from mrowa.host.world_side import WorldHost
 
@@ -251,6 +252,8 @@ class WorldLoop:
 
         self.stats = Stats()
         self.problems: list[str] = []
+        self.deadline = liveness.Deadline(opts.deadline_s)
+        self.failed: NodeFailed | None = None    # the node that ended the run, if one did
         self.reported_dead: set[int] = set()
         self.t = 0
         self.end_ns = setup.duration_ns
@@ -267,17 +270,23 @@ class WorldLoop:
 
     def run(self) -> dict:
         try:
-            while self.t < self.end_ns:
-                if not self.window_step():
-                    break
-            self._complete_in_flight(math.inf)
-            # the MISO frames the idle master has not been shown yet: a last, empty
-            # quantum lets it judge them (no gait tick falls in it)
-            if self.master_pending:
-                self._send_master(self.t, uart=False)
-                self._recv_master(self.t, count=False)
+            try:
+                while self.t < self.end_ns:
+                    if not self.window_step():
+                        break
+                self._complete_in_flight(math.inf)
+                # the MISO frames the idle master has not been shown yet: a last, empty
+                # quantum lets it judge them (no gait tick falls in it)
+                if self.master_pending:
+                    self._send_master(self.t, uart=False)
+                    self._recv_master(self.t, count=False)
+            except NodeFailed as e:
+                # a node the run cannot wait for: the run ends here, the books as they are
+                self.failed = e
+                self.problems.append(str(e))
         finally:
             self._shutdown()
+        self.progress_line("finishing")        # the launcher's deadline: the books and plots
         return self._summary()
 
     def window_step(self) -> bool:
@@ -373,6 +382,8 @@ class WorldLoop:
                     send_legs()
                     send_legs = None
                 tx = self._recv_master(e)
+            elif len(self.uart_rx) >= nodelink.UART_BLOCK_MAX:
+                tx = self._wake_master_for_uart(e)
             self._uart(e, tx)
             self.master_until = e
             e += q
@@ -387,8 +398,29 @@ class WorldLoop:
         self.uart_rx += self.host.exchange(t_end, master_tx)
         self._lap("host")
 
+    def _wake_master_for_uart(self, t_end: int) -> bytes:
+        """The idle master's UART buffer is full: it is advanced to t_end for the bytes
+        alone, as a receive interrupt would wake it, so that no ADVANCE carries more
+        than UART_BLOCK_MAX bytes and a quantum's worth, whatever the baud and the gait
+        tick. Its MISO frames wait for its due quantum; no gait tick falls before it, so
+        nothing but the deframing moves earlier, and a command still takes effect at
+        the next tick."""
+        self._master_send(nodelink.pack_advance_master(nodelink.AdvanceMaster(t_end, [], self.uart_rx)))
+        self.uart_rx = b""
+        data = self.deadline.recv(self.master, "master", self.t)
+        if not data:
+            raise NodeFailed.closed("master", self.t)
+        self._lap("master")
+        return nodelink.unpack_done_master(data).uart
+
+    def _master_send(self, msg: bytes) -> None:
+        try:
+            self.master.send(msg)
+        except OSError:
+            raise NodeFailed.closed("master", self.t) from None
+
     def _send_master(self, t_end: int, uart: bool = True) -> None:
-        self.master.send(nodelink.pack_advance_master(
+        self._master_send(nodelink.pack_advance_master(
             nodelink.AdvanceMaster(t_end, self.master_inbox, self.uart_rx if uart else b"")))
         self.master_waiting, self.master_pending, self.master_inbox = self.master_pending, [], []
         if uart:
@@ -396,7 +428,10 @@ class WorldLoop:
         self._lap("advance")
 
     def _recv_master(self, t_end: int, count: bool = True) -> bytes:
-        dm = nodelink.unpack_done_master(_recv(self.master, "master"))
+        data = self.deadline.recv(self.master, "master", self.t)
+        if not data:
+            raise NodeFailed.closed("master", self.t)
+        dm = nodelink.unpack_done_master(data)
         for d, v in zip(self.master_waiting, dm.verdicts):
             d.resolve(v, "" if v else "rejected by the master")
         self.master_waiting = []
@@ -457,14 +492,14 @@ class WorldLoop:
             if not leg.alive:
                 continue
             try:
-                data = leg.sock.recv(nodelink.MAX_MESSAGE)
-            except OSError:
-                data = b""
-            if not data:
+                data = self.deadline.recv(leg.sock, f"leg {leg.leg}", t0)
+                if not data:
+                    self._leg_died(leg, t0)
+                    continue
+                tq, q_ref, verdicts, registers = self._unpack_done_leg(data, t0, t1, n)
+            except OSError:                   # its link is gone
                 self._leg_died(leg, t0)
                 continue
-            try:
-                tq, q_ref, verdicts, registers = self._unpack_done_leg(data, t0, t1, n)
             except nodelink.LinkError as e:
                 # a link error: the receiver closes the link (docs/node-link.md), and
                 # the leg is dead from here on
@@ -522,14 +557,13 @@ class WorldLoop:
                 leg.waiting = []
             if not leg.alive and i not in self.reported_dead:
                 self.reported_dead.add(i)
-                who = f"pid {leg.pid}" if leg.pid else "before its HELLO"
                 if leg.link_error:
-                    self.problems.append(f"leg {i} ({who}) broke its link at t = "
+                    self.problems.append(f"leg {i} (pid {leg.pid}) broke its link at t = "
                                          f"{leg.died_ns / 1e9:.3f} s ({leg.link_error}); "
                                          f"the world closed it")
                 else:
-                    self.problems.append(f"leg {i} ({who}) died: its link closed at "
-                                         f"t = {leg.died_ns / 1e9:.3f} s")
+                    who = f"leg {i} (pid {leg.pid}) died" if leg.pid else f"leg {i} died before its HELLO"
+                    self.problems.append(f"{who}: its link closed at t = {leg.died_ns / 1e9:.3f} s")
 
     # -- physics ----------------------------------------------------------------------
 
@@ -658,14 +692,8 @@ class WorldLoop:
         result["world_phase_us"] = {k: v / q * 1e6 if q else 0.0 for k, v in self.spent.items()}
         result["coupling"] = self.setup.coupling
         result["window_ns"] = self.window
+        result["unresponsive"] = [self.failed.node] if self.failed and self.failed.hung else []
         return result
-
-
-def _recv(sock, name: str) -> bytes:
-    data = sock.recv(nodelink.MAX_MESSAGE)
-    if not data:
-        raise ConnectionError(f"{name} closed its link")
-    return data
 
 
 def lockstep(opts: RunOptions, master_sock, leg_socks: dict, progress,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 
+from mrowa.cluster import liveness
 from mrowa.cluster.launcher import launch
 from mrowa.cluster.options import RunOptions
 from mrowa.commands.common import (add_json, finite_float, format_table, positive_number,
@@ -45,6 +46,13 @@ def register(sub) -> None:
     p.add_argument("--dashboard", nargs="?", type=int, const=8765, metavar="PORT",
                    help="serve the live host dashboard on 127.0.0.1:PORT (default 8765; 0: any "
                         "free port); add --realtime to watch at walking pace")
+    p.add_argument("--deadline", type=positive_number("s"), default=None, metavar="S",
+                   help="wall seconds a node may take past the slowest answer seen before it "
+                        "is named as stopped and the run ends (default "
+                        f"{liveness.DEFAULT_GRACE_S:g})")
+    p.add_argument("--startup-deadline", type=positive_number("s"), default=None, metavar="S",
+                   help="wall seconds every node has to start and say HELLO (default "
+                        f"{liveness.DEFAULT_STARTUP_S:g})")
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     add_json(p)
     p.set_defaults(func=run)
@@ -68,7 +76,10 @@ def options(args) -> RunOptions:
     opts = RunOptions(scenario_path=os.path.abspath(args.scenario) if args.scenario else None,
                       seed=args.seed, duration_s=args.duration, ber=args.ber, crc=args.crc,
                       out_dir=out, vcd=args.vcd, realtime=args.realtime, host_port=host_port,
-                      coupling=args.coupling)
+                      coupling=args.coupling,
+                      deadline_s=args.deadline if args.deadline is not None else liveness.DEFAULT_GRACE_S,
+                      startup_deadline_s=(args.startup_deadline if args.startup_deadline is not None
+                                          else liveness.DEFAULT_STARTUP_S))
     opts.validate()
     return opts
 
@@ -140,7 +151,10 @@ def run(args) -> int:
     cores = os.cpu_count() or 1
     ideal = cores * result["sim_s"] / cpu if cpu > 0 else 0.0
     result["sync_efficiency"] = result["rtf"] / ideal if ideal > 0 else None
-    failures = [e.describe() for e in outcome.exits if e.returncode not in (0, None)]
+    # a node found hung was killed by the launcher: its problem says so already
+    hung = set(result.get("unresponsive", ()))
+    failures = [e.describe() for e in outcome.exits
+                if e.returncode not in (0, None) and e.name not in hung]
     if args.json:
         print_json(result)
     else:
@@ -155,6 +169,10 @@ def run(args) -> int:
 
 def print_summary(r: dict) -> None:
     print(f"scenario {r['scenario']}  seed {r['seed']}  crc {r['crc']}  ber {r['ber']}")
+    if "ledger" not in r:                 # a run that never got going (cluster/liveness.py)
+        for problem in r["problems"]:
+            print(f"no summary: {problem}")
+        return
     print(f"simulated {r['sim_s']:.3f} s in {r['wall_s']:.2f} s wall: real-time factor {r['rtf']:.2f} "
           f"(lockstep loop {r['loop_rtf']:.2f}, start-up to the first SPI frame {r['startup_s'] or 0:.2f} s, "
           f"sync efficiency {r['sync_efficiency'] or 0:.2f})")
