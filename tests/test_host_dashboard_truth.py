@@ -6,12 +6,11 @@ the truth being read, and `mrowa run --dashboard` serving the truth end to end."
 
 import json
 import math
-import os
 import re
 import subprocess
 import sys
-import threading
 import time
+import urllib.error
 import urllib.request
 
 import numpy as np
@@ -140,11 +139,12 @@ def test_the_state_endpoint_serves_the_attitude_and_the_runs_end():
     server = make_server(h, 0)
     serve_in_thread(server)
     try:
-        url = f"http://127.0.0.1:{server.server_address[1]}/state"
-        s = json.loads(urllib.request.urlopen(url, timeout=10).read())
+        req = urllib.request.Request(f"http://127.0.0.1:{server.port}/state",
+                                     headers={"X-Mrowa-Token": server.token})
+        s = json.loads(urllib.request.urlopen(req, timeout=10).read())
         assert s["attitude"]["truth"]["t_ms"] == 100 and s["ended"] is False
         h.end()
-        assert json.loads(urllib.request.urlopen(url, timeout=10).read())["ended"] is True
+        assert json.loads(urllib.request.urlopen(req, timeout=10).read())["ended"] is True
     finally:
         server.shutdown()
         server.server_close()
@@ -185,9 +185,12 @@ def test_run_dashboard_serves_the_world_process_truth_beside_the_estimate(tmp_pa
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
         line = proc.stderr.readline()
-        m = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
-        assert m, f"no dashboard address in {line!r}"
-        url = f"http://127.0.0.1:{m.group(1)}/state"
+        m = re.search(r"http://127\.0\.0\.1:(\d+)/\?token=([\w-]+)$", line.strip())
+        assert m, f"no dashboard address with its token in {line!r}"
+        url = f"http://127.0.0.1:{m.group(1)}/state?token={m.group(2)}"
+        with pytest.raises(urllib.error.HTTPError) as refused:       # the token is asked
+            urllib.request.urlopen(f"http://127.0.0.1:{m.group(1)}/state", timeout=10)
+        assert refused.value.code == 403
         seen = None
         while proc.poll() is None:               # until both have arrived, or the run ends
             try:
@@ -206,6 +209,7 @@ def test_run_dashboard_serves_the_world_process_truth_beside_the_estimate(tmp_pa
             assert abs(e[k] - t[k]) <= 2.0, seen
         out, err = proc.communicate(timeout=120)
         assert proc.returncode == 0, err[-2000:]
+        assert "Traceback" not in err, err[-2000:]
         assert json.loads(out)["falls"] == 0
     finally:
         if proc.poll() is None:

@@ -3,8 +3,9 @@
 With no `--connect`, the robot is the in-process cluster with the host link attached
 (host/twin.py), paced to the wall clock: the dashboard's buttons go over the emulated
 UART like any host command, and the world hands the dashboard its truth (the body's
-real attitude, host/truth.py) to show beside the robot's estimate. The page's address
-is printed on stdout as `dashboard http://127.0.0.1:PORT/`.
+real attitude, host/truth.py) to show beside the robot's estimate. The page's address,
+with the session's token the server asks of every request, is printed on stdout as
+`dashboard http://127.0.0.1:PORT/?token=TOKEN`.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ def run(args) -> int:
     except OSError as e:
         raise InputError(f"argument --port: cannot listen on 127.0.0.1:{args.port}: {e}") from None
     serve_in_thread(server)
-    print(f"dashboard http://127.0.0.1:{server.server_address[1]}/", flush=True)
+    print(f"dashboard {server.url}", flush=True)
     done = threading.Event()
 
     def simulate():

@@ -102,7 +102,7 @@ def start_dashboard(opts: RunOptions, http_port: int):
     except OSError as e:
         raise InputError(f"argument --dashboard: cannot listen on 127.0.0.1:{http_port}: {e}") from None
     serve_in_thread(server)
-    print(f"dashboard http://127.0.0.1:{server.server_address[1]}/", file=sys.stderr, flush=True)
+    print(f"dashboard {server.url}", file=sys.stderr, flush=True)
 
     def connect():
         deadline = time.monotonic() + 60
