@@ -2,24 +2,32 @@
 Playwright's Python API; no browser download): the page loads, the robot moves on it,
 a button changes the robot's motion, the attitude panel shows the robot's estimate
 beside the simulator's truth and they agree, the map view holds every mapped cell once
-the map has outgrown the top view, a screenshot is saved.
+the map has outgrown the top view, a screenshot is saved. Before that, other pages in the
+same browser try it: the page under a rebound name (DNS rebinding) and a command sent
+from another origin are refused, and the robot has taken no command.
 
 The run is `mrowa host --fast` (not paced to the wall clock), so the waits below are
 for conditions on the page; each also ends when the run does (the page says so), and
 the timeout is only a guard against a hang."""
 
+import json
 import os
 import re
 import shutil
 import subprocess
 import sys
+import threading
+import urllib.request
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import pytest
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--host-resolver-rules=MAP evil.example 127.0.0.1"]     # a name rebound to us
 HANG_MS = 600_000           # a hang guard, not a bound: the run's end fails the test first
 AGREE_DEG = 2.0             # estimate vs truth, roll, pitch and yaw
 
@@ -41,11 +49,59 @@ def dashboard(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "mrowa", "host", str(sc), "--port", "0", "--fast"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     line = proc.stdout.readline()
-    m = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
-    assert m, f"no dashboard address in {line!r}"
-    yield f"http://127.0.0.1:{m.group(1)}/"
+    m = re.search(r"http://127\.0\.0\.1:\d+/\?token=[\w-]+$", line.strip())
+    assert m, f"no dashboard address with its token in {line!r}"
+    yield m.group(0)
     proc.terminate()
-    proc.wait(timeout=10)
+    _, err = proc.communicate(timeout=10)
+    assert "Traceback" not in err, err[-2000:]    # the browser's hang-ups included
+
+
+@pytest.fixture
+def elsewhere():
+    """Another site's page: http://evil.example:PORT/ (the browser resolves the name to
+    127.0.0.1), an empty page whose script the test writes."""
+    class Page(BaseHTTPRequestHandler):
+        def do_GET(self):
+            body = b"<!doctype html><title>elsewhere</title>"
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args):
+            pass
+    server = ThreadingHTTPServer(("127.0.0.1", 0), Page)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    yield f"http://evil.example:{server.server_address[1]}/"
+    server.shutdown()
+    server.server_close()
+
+
+def state(dashboard: str) -> dict:
+    return json.loads(urllib.request.urlopen(dashboard.replace("/?", "/state?"), timeout=60).read())
+
+
+def foreign_pages_are_refused(browser, dashboard: str, elsewhere: str) -> None:
+    """The dashboard's port under another name, even with the token (DNS rebinding), its
+    address without the token, and a command posted from another site's page the way a
+    form posts (no CORS preflight; the token leaked to it, even): all refused, and no
+    command reached the robot."""
+    url = urlsplit(dashboard)
+    page = browser.new_page()
+    assert page.goto(dashboard.replace("127.0.0.1", "evil.example")).status == 403
+    assert page.text_content("body").startswith("Host: ")
+    assert page.goto(f"{url.scheme}://{url.netloc}/").status == 403
+    page.goto(elsewhere)
+    got = page.evaluate("""async (target) => {
+        const r = await fetch(target, {method: "POST", mode: "no-cors",
+                  headers: {"Content-Type": "text/plain"}, body: JSON.stringify({button: "forward"})});
+        return r.type;     // opaque: the answer is not this page's to read; it has arrived
+    }""", dashboard.replace("/?", "/command?"))
+    assert got == "opaque"
+    page.close()
+    assert state(dashboard)["sent"] == [], "a command from another page reached the robot"
 
 
 def wait_for(page, condition: str, what: str) -> None:
@@ -80,11 +136,12 @@ CELLS_OUTSIDE = """(view, cells) => {
 }"""
 
 
-def test_dashboard_in_chromium(dashboard, tmp_path):
+def test_dashboard_in_chromium(dashboard, elsewhere, tmp_path):
     from playwright import sync_api     # a test dependency: missing is a failure, not a skip
     with sync_api.sync_playwright() as p:
         # launch() gives Chromium a fresh, empty temporary profile itself
         browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        foreign_pages_are_refused(browser, dashboard, elsewhere)
         page = browser.new_page(viewport={"width": 1400, "height": 900})
         errors = []
         page.on("pageerror", lambda e: errors.append(str(e)))
@@ -128,6 +185,7 @@ def test_dashboard_in_chromium(dashboard, tmp_path):
         attitude_agrees(page, "walking, map outgrew the top view")
         page.click("#stop")
         wait_for(page, "document.querySelector('#pose').dataset.drive === '0'", "the stop")
+        assert state(dashboard)["sent"] == ["forward", "stop"]    # the page's own, with its token
         out = Path(os.environ.get("MROWA_SCREENSHOT_DIR", tmp_path)) / "dashboard.png"
         page.screenshot(path=str(out), full_page=True)
         browser.close()
