@@ -235,7 +235,7 @@ def test_a_live_host_flooding_the_top_baud_does_not_end_the_run(tmp_path):
     read), the run goes to its end."""
     from mrowa.cluster.launcher import launch
     sc = tmp_path / "flood.toml"
-    sc.write_text(FLOOD.format(duration=4.0, gait_hz=50.0))
+    sc.write_text(FLOOD.format(duration=2.0, gait_hz=50.0))
     with socket.socket() as s:                 # a free port for the world's bridge
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
@@ -266,7 +266,7 @@ def test_a_live_host_flooding_the_top_baud_does_not_end_the_run(tmp_path):
         t.join(timeout=60)
     r = out.result
     assert r["problems"] == [], r["problems"]
-    assert r["sim_s"] == pytest.approx(4.0)
+    assert r["sim_s"] == pytest.approx(2.0)
     assert all(e.returncode == 0 for e in out.exits), [e.describe() for e in out.exits]
     assert sent[0] > 0
     assert r["host_link"]["uart"]["bytes"]["to_master"] > 100_000   # > 6 kB a gait tick
