@@ -103,27 +103,80 @@ def _raise_terminated(signum, _frame):
     raise Terminated(signum)
 
 
-def launch(opts: RunOptions, progress: bool = True, on_start=None, on_truth=None) -> RunOutcome:
+def launch(opts: RunOptions, progress: bool = True, on_start=None, on_truth=None,
+           leg_nodes: dict[int, str] | None = None) -> RunOutcome:
     """Run the cluster to its end. `on_start(procs)` (tests) sees the node processes;
-    `on_truth(Truth)` the world's truth lines (a run with a dashboard, host/truth.py).
+    `on_truth(Truth)` the world's truth lines (a run with a dashboard, host/truth.py);
+    `leg_nodes` {leg: COMMAND} starts those legs from an outside program (OutsideLeg).
     SIGTERM and SIGHUP unwind the run as Ctrl-C does (everything stopped, the run's
     directory and socket removed); an inherited ignored SIGHUP (nohup) stays ignored."""
     opts.scenario()                                # bad input fails here, before any process
+    outside = {leg: OutsideLeg(leg, command) for leg, command in (leg_nodes or {}).items()}
     if threading.current_thread() is not threading.main_thread():
-        return _launch(opts, progress, on_start, on_truth)
+        return _launch(opts, progress, on_start, on_truth, outside)
     previous = {}
     for sig in STOP_SIGNALS:
         if signal.getsignal(sig) is not signal.SIG_IGN:
             previous[sig] = signal.signal(sig, _raise_terminated)
     try:
-        return _launch(opts, progress, on_start, on_truth)
+        return _launch(opts, progress, on_start, on_truth, outside)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
 
-def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None) -> RunOutcome:
+class OutsideLeg:
+    """A leg node that is not the built-in one: COMMAND under the conformance suite's
+    contract (docs/conformance.md: shlex-split, never a shell; {socket}, {leg}, {config}
+    and MROWA_SOCKET, MROWA_LEG, MROWA_CONFIG). {socket} is a listening SOCK_SEQPACKET
+    socket in the temporary folder, under a random name; the world accepts the node's
+    connection on it and removes the name at once, so it exists only during start-up.
+    {config} is the run options' memory file as the launcher holds it
+    (/proc/PID/fd/N: nothing on disk)."""
+
+    def __init__(self, leg: int, command: str):
+        import secrets
+        import shutil
+        import tempfile
+        from mrowa.errors import InputError
+        from mrowa.tools.conformance.nodeproc import command_argv
+        self.leg = leg
+        self.command = command
+        self.path = os.path.join(tempfile.gettempdir(), f"mrowa-leg{leg}-{secrets.token_hex(8)}.sock")
+        probe = command_argv(command, {"socket": self.path, "leg": str(leg), "config": "CONFIG"},
+                             argument="--leg-node")
+        if shutil.which(probe[0]) is None:
+            raise InputError(f"argument --leg-node: {leg}={command}: no program {probe[0]!r}")
+        self.listener: socket.socket | None = None
+
+    def listen(self) -> socket.socket:
+        self.listener = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        self.listener.bind(self.path)
+        self.listener.listen(1)
+        return self.listener
+
+    def start(self, config_fd: int, env: dict) -> subprocess.Popen:
+        from mrowa.tools.conformance.nodeproc import command_argv
+        config = f"/proc/{os.getpid()}/fd/{config_fd}"
+        values = {"socket": self.path, "leg": str(self.leg), "config": config}
+        env = dict(env, MROWA_SOCKET=self.path, MROWA_LEG=str(self.leg), MROWA_CONFIG=config)
+        return subprocess.Popen(command_argv(self.command, values, argument="--leg-node"),
+                                stdin=subprocess.DEVNULL, start_new_session=True, env=env)
+
+    def close(self) -> None:
+        if self.listener is not None:
+            self.listener.close()
+            self.listener = None
+        try:
+            os.unlink(self.path)        # the world has, once the node connected
+        except FileNotFoundError:
+            pass
+
+
+def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None,
+            outside: dict[int, OutsideLeg] | None = None) -> RunOutcome:
     from mrowa.cluster.world_node import RESULT_PREFIX
+    outside = outside or {}
     config = opts.memfd()
     pairs = [socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET) for _ in NODE_NAMES[1:]]
     procs: list[subprocess.Popen] = []
@@ -133,7 +186,9 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None) -> RunOut
     env.setdefault("PYTHONHASHSEED", "0")
     cfg = ["--config-fd", str(config)]
     try:
-        world_ends = [a.fileno() for a, _ in pairs]
+        # an outside leg's link is a listening socket the world accepts on
+        world_ends = [outside[k].listen().fileno() if k in outside else a.fileno()
+                      for k, (a, _) in enumerate(pairs)]
         world = subprocess.Popen(
             _python() + ["mrowa.cluster.world_node", *cfg,
                          "--link-fds", ",".join(map(str, world_ends))],
@@ -141,15 +196,21 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None) -> RunOut
         procs.append(world)
         for a, _ in pairs:
             a.close()
+        for o in outside.values():
+            o.listener.close()            # the world has its own copy
         nodes = [["mrowa.cluster.master_node"]] + [["mrowa.cluster.leg_node", "--leg", str(leg)]
                                                     for leg in range(1, 7)]
-        for argv, (_, b) in zip(nodes, pairs):
-            procs.append(subprocess.Popen(
-                _python() + [*argv, *cfg, "--link-fd", str(b.fileno())],
-                pass_fds=[config, b.fileno()], start_new_session=True, env=env))
+        for k, (argv, (_, b)) in enumerate(zip(nodes, pairs)):
+            if k in outside:
+                procs.append(outside[k].start(config, env))
+            else:
+                procs.append(subprocess.Popen(
+                    _python() + [*argv, *cfg, "--link-fd", str(b.fileno())],
+                    pass_fds=[config, b.fileno()], start_new_session=True, env=env))
             b.close()
-        os.close(config)
-        config = None
+        if not outside:                   # an outside leg may open it by its /proc path
+            os.close(config)
+            config = None
         if on_start is not None:
             on_start(procs)
         try:
@@ -180,6 +241,8 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None) -> RunOut
         for a, b in pairs:
             a.close()
             b.close()
+        for o in outside.values():
+            o.close()
         if config is not None:
             os.close(config)
 

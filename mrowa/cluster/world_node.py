@@ -40,8 +40,10 @@ def greet(links: list[socket.socket], startup_s: float,
     master = None
     for k, conn in enumerate(links):
         name = "master" if k == 0 else f"leg {k}"
-        conn.settimeout(max(1e-3, started + startup_s - time.monotonic()))
         try:
+            if conn.getsockopt(socket.SOL_SOCKET, socket.SO_ACCEPTCONN):
+                conn = links[k] = _accept(conn, started + startup_s - time.monotonic())
+            conn.settimeout(max(1e-3, started + startup_s - time.monotonic()))
             data = liveness.recv_message(conn)
         except TimeoutError:
             raise NodeFailed.no_hello(name, startup_s) from None
@@ -65,6 +67,21 @@ def greet(links: list[socket.socket], startup_s: float,
     if master is None or len(legs) != 6:
         raise nodelink.LinkError(f"expected the master and six legs on {len(links)} links")
     return master, legs
+
+
+def _accept(listener: socket.socket, timeout_s: float) -> socket.socket:
+    """An outside leg's link (launcher.OutsideLeg): its one connection, and the socket's
+    name removed at once (nothing of the run stays on disk)."""
+    listener.settimeout(max(1e-3, timeout_s))
+    try:
+        conn, _ = listener.accept()
+    finally:
+        try:
+            os.unlink(listener.getsockname())
+        except OSError:
+            pass
+        listener.close()
+    return conn
 
 
 def run(opts: RunOptions, links: list[socket.socket], progress, truth=None,

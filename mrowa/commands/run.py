@@ -24,6 +24,13 @@ def probability(text: str) -> float:
 duration = positive_number("s")
 
 
+def leg_node(text: str) -> tuple[int, str]:
+    leg, sep, command = text.partition("=")
+    if not sep or leg.strip() not in {str(i) for i in range(1, 7)} or not command.strip():
+        raise argparse.ArgumentTypeError(f"must be N=COMMAND with N a leg 1..6, got {text!r}")
+    return int(leg), command
+
+
 def register(sub) -> None:
     p = sub.add_parser("run", help="run the emulator cluster on a scenario",
                        description="Start the world, the master and six leg nodes as "
@@ -53,6 +60,11 @@ def register(sub) -> None:
     p.add_argument("--startup-deadline", type=positive_number("s"), default=None, metavar="S",
                    help="wall seconds every node has to start and say HELLO (default "
                         f"{liveness.DEFAULT_STARTUP_S:g})")
+    p.add_argument("--leg-node", action="append", type=leg_node, default=[], metavar="N=COMMAND",
+                   help="run leg N (1..6) as COMMAND, an outside leg node, under the "
+                        "conformance suite's contract: shlex-split, never a shell, with "
+                        "{socket}, {leg} and {config} replaced (docs/conformance.md); "
+                        "repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     add_json(p)
     p.set_defaults(func=run)
@@ -127,12 +139,22 @@ def start_dashboard(opts: RunOptions, http_port: int):
     return server, live
 
 
+def leg_nodes(args) -> dict[int, str]:
+    out: dict[int, str] = {}
+    for leg, command in args.leg_node:
+        if leg in out:
+            raise InputError(f"argument --leg-node: leg {leg} given twice")
+        out[leg] = command
+    return out
+
+
 def run(args) -> int:
     opts = options(args)
+    outside = leg_nodes(args)
     server, live = start_dashboard(opts, args.dashboard) if opts.host_port is not None else (None, None)
     try:
         outcome = launch(opts, progress=not args.no_progress and not args.json,
-                         on_truth=live.truth if live is not None else None)
+                         on_truth=live.truth if live is not None else None, leg_nodes=outside)
     finally:
         if server is not None:
             server.shutdown()

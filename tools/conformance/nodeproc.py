@@ -40,14 +40,15 @@ class NodeGone(RuntimeError):
     """The node closed its link, crashed, or did not answer in time."""
 
 
-def command_argv(command: str, values: dict[str, str]) -> list[str]:
-    """shlex-split COMMAND and substitute the placeholders argument by argument."""
+def command_argv(command: str, values: dict[str, str], argument: str = "--node") -> list[str]:
+    """shlex-split COMMAND and substitute the placeholders argument by argument
+    (`argument`: the option that gave COMMAND, for the error)."""
     try:
         argv = shlex.split(command)
     except ValueError as e:
-        raise InputError(f"argument --node: {e}") from None
+        raise InputError(f"argument {argument}: {e}") from None
     if not argv:
-        raise InputError("argument --node: empty command")
+        raise InputError(f"argument {argument}: empty command")
     out = []
     for a in argv:
         for k in PLACEHOLDERS:
