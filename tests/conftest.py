@@ -1,9 +1,66 @@
-"""Runs shared by several test modules (each is costly: run once per session)."""
+"""What every test shares: the outside tools a few tests need, no wall-clock deadlines
+in hypothesis, each test in its own folder, and the runs shared by several test modules
+(each is costly: run once per session)."""
+
+import os
+import shutil
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from mrowa.cluster.options import RunOptions
 from mrowa.host import twin
+
+# The outside tools the tests use (README.md, "Set up and run"); .ci/run installs them.
+TOOLS = {
+    "sigrok-cli": ("tests/test_bus_trace.py: the VCD decodes back to the frame log",
+                   "apt-get install sigrok-cli"),
+    "chromium": ("tests/test_host_dashboard_browser.py: the dashboard in a browser",
+                 "apt-get install chromium chromium-driver"),
+}
+
+# Hypothesis times each example (200 ms by default) and its data generation: wall-clock
+# bounds that trip on a loaded machine and say nothing about the code. Off for all.
+settings.register_profile("mrowa", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("mrowa")
+
+
+def under_ci() -> bool:
+    return os.environ.get("CI", "").lower() in ("true", "1")
+
+
+def needs_tool(name: str) -> str:
+    """The path of outside tool `name`. Missing, the test skips, loudly (`-rs` prints the
+    reason), on a user's machine, and fails under CI=true, where .ci/run installs it."""
+    path = shutil.which(name)
+    if path:
+        return path
+    what, install = TOOLS.get(name, ("a test", f"install {name}"))
+    why = f"{name.upper()} IS NOT INSTALLED: {what} did not run ({install}; .ci/run installs it)"
+    if under_ci():
+        pytest.fail(f"CI=true and {why}", pytrace=False)
+    pytest.skip(why)
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers", "needs_tool(name): the test runs outside tool `name` (tests/conftest.py: "
+        "needs_tool); missing, it skips, or fails under CI=true")
+
+
+@pytest.hookimpl(tryfirst=True)           # before the test's fixtures start anything
+def pytest_runtest_setup(item):
+    for mark in item.iter_markers("needs_tool"):
+        for name in mark.args:
+            needs_tool(name)
+
+
+@pytest.fixture(autouse=True)
+def _in_own_folder(tmp_path, monkeypatch):
+    """Each test runs in its own temporary folder, so whatever it or the code under test
+    writes to a relative path (MuJoCo's MUJOCO_LOG.TXT, a stray output) lands there, never
+    in the checkout or another test's folder."""
+    monkeypatch.chdir(tmp_path)
 
 
 @pytest.fixture(scope="session")

@@ -57,23 +57,19 @@ def test_p9_3_frame_log_fields(tmp_path):
     assert {"clean-accepted", "corrupted-rejected"} <= verdicts
 
 
-SIGROK = shutil.which("sigrok-cli")
-
-
 def _decode(vcd, cs, line, mode=0):
     cpol, cpha = mode >> 1, mode & 1
     out = subprocess.run(
         # idle stretches cut to 10 µs: the samples are the VCD's nanoseconds, and a
         # trace with the IMU's 20 ms ticks in it would be 10⁹ of them, mostly idle
-        [SIGROK, "-I", "vcd:compress=10000", "-i", str(vcd), "-P",
+        [shutil.which("sigrok-cli"), "-I", "vcd:compress=10000", "-i", str(vcd), "-P",
          f"spi:clk=SCLK:mosi=MOSI:miso=MISO:cs=CS{cs}:cpol={cpol}:cpha={cpha}:bitorder=msb-first",
-         "-B", f"spi={line}"], capture_output=True, timeout=60)
+         "-B", f"spi={line}"], capture_output=True, timeout=600)   # a hang guard
     assert out.returncode == 0, out.stderr.decode()
     return out.stdout
 
 
-@pytest.mark.skipif(SIGROK is None, reason="SIGROK-CLI IS NOT INSTALLED: the VCD decode check "
-                    "did not run (apt-get install sigrok-cli; .ci/run installs it)")
+@pytest.mark.needs_tool("sigrok-cli")            # tests/conftest.py: fails under CI=true
 def test_p9_3_vcd_decodes_to_the_frame_log(tmp_path):
     run_traced(tmp_path)
     rows = [json.loads(line) for line in (tmp_path / FRAMES_NAME).read_text().splitlines()]
@@ -90,8 +86,7 @@ def test_p9_3_vcd_decodes_to_the_frame_log(tmp_path):
     assert any(r["mosi"] != r["sent_mosi"] for r in rows)
 
 
-@pytest.mark.skipif(SIGROK is None, reason="SIGROK-CLI IS NOT INSTALLED: the VCD decode check "
-                    "did not run (apt-get install sigrok-cli; .ci/run installs it)")
+@pytest.mark.needs_tool("sigrok-cli")
 def test_p9_3_the_imu_on_cs6_decodes_in_mode_3_beside_the_legs_in_mode_0(tmp_path):
     """The IMU's transfers (SPI mode 3, SCLK idling high, 16-bit words) and the legs'
     (mode 0) in one VCD: sigrok reads each chip-select in its own mode back to the log."""

@@ -10,7 +10,8 @@ from mrowa.cli import main
 
 
 def run(*args):
-    p = subprocess.run([sys.executable, "-m", "mrowa", *args], capture_output=True, text=True)
+    p = subprocess.run([sys.executable, "-m", "mrowa", *args], capture_output=True, text=True,
+                       timeout=600)                      # a hang guard
     return p.returncode, p.stdout, p.stderr
 
 

@@ -206,7 +206,8 @@ def test_the_leg_node_does_not_import_mujoco():
     code = ("import sys\nfrom mrowa.cluster.options import RunOptions\n"
             "from mrowa.cluster.leg_node import LegProcess\nLegProcess(1, RunOptions())\n"
             "print('mujoco' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         timeout=600)
     assert out.stdout.strip() == "False"
 
 

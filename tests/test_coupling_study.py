@@ -12,7 +12,7 @@ from mrowa.tools import coupling_study
 
 def run_tool(*args, **kw):
     return subprocess.run([sys.executable, "-m", "mrowa.tools.coupling_study", *args],
-                          capture_output=True, text=True, timeout=300, **kw)
+                          capture_output=True, text=True, timeout=600, **kw)
 
 
 def _row(q_deg, t_ns, holds=(), distance=0.5, heading=1.0, map_rmse=2.0):

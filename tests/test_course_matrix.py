@@ -13,7 +13,7 @@ from mrowa.tools import course_matrix
 
 def run_tool(*args, **kw):
     return subprocess.run([sys.executable, "-m", "mrowa.tools.course_matrix", *args],
-                          capture_output=True, text=True, timeout=300, **kw)
+                          capture_output=True, text=True, timeout=600, **kw)
 
 
 def test_a_row_is_the_run_it_names(tmp_path):

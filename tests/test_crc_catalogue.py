@@ -82,7 +82,7 @@ def test_parse_crc_from_scenario_table():
 
 def _cli(*args):
     return subprocess.run([sys.executable, "-m", "mrowa", "crc", *args],
-                          capture_output=True, text=True)
+                          capture_output=True, text=True, timeout=600)      # a hang guard
 
 
 def test_cli_list_json_checks_computed():

@@ -7,7 +7,7 @@ import sys
 import pytest
 
 
-def mrowa(*args, timeout=120):
+def mrowa(*args, timeout=600):               # a hang guard
     return subprocess.run([sys.executable, "-m", "mrowa", "experiment", *args],
                           capture_output=True, text=True, timeout=timeout)
 

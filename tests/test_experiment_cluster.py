@@ -108,5 +108,5 @@ def test_tiny_real_sweep(tmp_path):
     assert by["none"]["corrupted_accepted"] > 0
     assert by["none"]["corrupted_commands_applied"] > 0
     assert by["none"]["max_foot_error_mm"] > by["CRC-16/EN-13757"]["max_foot_error_mm"]
-    again = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and len(out.read_text().splitlines()) == 4   # all skipped

@@ -96,7 +96,8 @@ def test_dask_local_cluster(tmp_path):
     port = _free_port()
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
                                   host="127.0.0.1", scheduler_port=port,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=None,
+                                  local_directory=str(tmp_path / "dask")) as cluster:   # not /tmp
         assert cluster.scheduler_address == f"tcp://127.0.0.1:{port}"
         pts = cheap_points()
         out = tmp_path / "d.jsonl"
@@ -109,7 +110,7 @@ def test_dask_local_cluster(tmp_path):
                                "--frames", "20000", "--codec-frames", "50",
                                "--strat-samples", "0", "--seed", "3", "--out", str(out),
                                "--scheduler", cluster.scheduler_address, "--json"],
-                              capture_output=True, text=True, timeout=120)
+                              capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, proc.stderr
         rows = json.loads(proc.stdout)
         assert len(rows) == 8

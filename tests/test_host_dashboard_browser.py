@@ -17,35 +17,33 @@ from pathlib import Path
 
 import pytest
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 HANG_MS = 600_000           # a hang guard, not a bound: the run's end fails the test first
 AGREE_DEG = 2.0             # estimate vs truth, roll, pitch and yaw
 
 
-@pytest.fixture(autouse=True)
-def chromium():
-    if not os.path.exists(CHROMIUM):
-        why = ("NO DEBIAN CHROMIUM at /usr/bin/chromium: the dashboard's browser test did not "
-               "run (apt-get install -y chromium chromium-driver; .ci/run does it)")
-        if os.environ.get("CI") == "true":
-            pytest.fail(why)
-        pytest.skip("SKIPPED LOUDLY: " + why)
+# Debian's browser, no download; missing, the module skips loudly, or fails under CI=true
+pytestmark = pytest.mark.needs_tool("chromium")
 
 
 @pytest.fixture
 def dashboard(tmp_path):
     sc = tmp_path / "idle.toml"
     sc.write_text('commands = []\n[scenario]\nduration_s = 120\n')
-    proc = subprocess.Popen([sys.executable, "-m", "mrowa", "host", str(sc), "--port", "0", "--fast"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    line = proc.stdout.readline()
+    err = tmp_path / "host.stderr"       # a file, not a pipe nobody reads that could fill up
+    with err.open("w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "mrowa", "host", str(sc), "--port", "0",
+                                 "--fast"], stdout=subprocess.PIPE, stderr=f, text=True, cwd=tmp_path)
+    line = proc.stdout.readline()                 # the address: the server is up
     m = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
-    assert m, f"no dashboard address in {line!r}"
+    if not m:
+        proc.kill()
+        proc.wait()
+        pytest.fail(f"no dashboard address in {line!r}; stderr: {err.read_text()[-1500:]}")
     yield f"http://127.0.0.1:{m.group(1)}/"
     proc.terminate()
-    proc.wait(timeout=10)
+    proc.wait(timeout=120)
 
 
 def wait_for(page, condition: str, what: str) -> None:
@@ -84,7 +82,7 @@ def test_dashboard_in_chromium(dashboard, tmp_path):
     from playwright import sync_api     # a test dependency: missing is a failure, not a skip
     with sync_api.sync_playwright() as p:
         # launch() gives Chromium a fresh, empty temporary profile itself
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        browser = p.chromium.launch(executable_path=shutil.which("chromium"), args=FLAGS)
         page = browser.new_page(viewport={"width": 1400, "height": 900})
         errors = []
         page.on("pageerror", lambda e: errors.append(str(e)))

@@ -6,11 +6,9 @@ the truth being read, and `mrowa run --dashboard` serving the truth end to end."
 
 import json
 import math
-import os
 import re
 import subprocess
 import sys
-import threading
 import time
 import urllib.request
 
@@ -24,6 +22,8 @@ from mrowa.host.dashboard.feed import LiveHost
 from mrowa.host.dashboard.server import make_server, serve_in_thread
 from mrowa.host.mapper import HeightMap
 from mrowa.host.truth import Truth, format_line, parse_line
+
+HANG_S = 600              # hang guards, not bounds: the conditions decide
 
 
 def telemetry(t_ms, pose=(0.0, 0.0, 100.0), rpy=(0.0, 0.0, 0.0)) -> M.Telemetry:
@@ -141,10 +141,10 @@ def test_the_state_endpoint_serves_the_attitude_and_the_runs_end():
     serve_in_thread(server)
     try:
         url = f"http://127.0.0.1:{server.server_address[1]}/state"
-        s = json.loads(urllib.request.urlopen(url, timeout=10).read())
+        s = json.loads(urllib.request.urlopen(url, timeout=HANG_S).read())
         assert s["attitude"]["truth"]["t_ms"] == 100 and s["ended"] is False
         h.end()
-        assert json.loads(urllib.request.urlopen(url, timeout=10).read())["ended"] is True
+        assert json.loads(urllib.request.urlopen(url, timeout=HANG_S).read())["ended"] is True
     finally:
         server.shutdown()
         server.server_close()
@@ -189,12 +189,14 @@ def test_run_dashboard_serves_the_world_process_truth_beside_the_estimate(tmp_pa
         assert m, f"no dashboard address in {line!r}"
         url = f"http://127.0.0.1:{m.group(1)}/state"
         seen = None
+        deadline = time.monotonic() + HANG_S
         while proc.poll() is None:               # until both have arrived, or the run ends
+            assert time.monotonic() < deadline, f"the run has not ended after {HANG_S} s"
             try:
-                a = json.loads(urllib.request.urlopen(url, timeout=10).read())["attitude"]
+                a = json.loads(urllib.request.urlopen(url, timeout=HANG_S).read())["attitude"]
             except OSError:
-                break                            # the run ended and its server with it
-            if a["estimate"] and a["truth"] and a["estimate"]["t_ms"] >= 1000:
+                a = None                         # the run is ending, and its server with it
+            if a and a["estimate"] and a["truth"] and a["estimate"]["t_ms"] >= 1000:
                 seen = a
                 break
             time.sleep(0.1)                      # the poll's period; the condition decides
@@ -204,10 +206,10 @@ def test_run_dashboard_serves_the_world_process_truth_beside_the_estimate(tmp_pa
         assert abs(e["t_ms"] - t["t_ms"]) <= 100, seen
         for k in ("roll_deg", "pitch_deg", "yaw_deg"):
             assert abs(e[k] - t[k]) <= 2.0, seen
-        out, err = proc.communicate(timeout=120)
+        out, err = proc.communicate(timeout=HANG_S)
         assert proc.returncode == 0, err[-2000:]
         assert json.loads(out)["falls"] == 0
     finally:
         if proc.poll() is None:
             proc.terminate()
-            proc.wait(timeout=30)
+            proc.wait(timeout=HANG_S)

@@ -155,12 +155,12 @@ def test_a_scenario_command_names_its_gait(tmp_path):
 
 def test_mrowa_gait_prints_the_wave():
     p = subprocess.run([sys.executable, "-m", "mrowa", "gait", "--gait", "wave", "--steps", "6",
-                        "--offset-y", "-12", "--json"], capture_output=True, text=True, timeout=60)
+                        "--offset-y", "-12", "--json"], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
     assert out["gait"] == "wave" and out["body"]["y_mm"] == pytest.approx(72.0)
     assert min(s["feet_on_ground"] for s in out["stages"]) == 5
     assert {s["row"] for s in out["stages"] if s["push"]} == set(range(6))
     bad = subprocess.run([sys.executable, "-m", "mrowa", "gait", "--gait", "ripple", "--steps", "2"],
-                         capture_output=True, text=True, timeout=60)
+                         capture_output=True, text=True, timeout=600)
     assert bad.returncode == 2 and "--gait" in bad.stderr

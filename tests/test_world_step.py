@@ -240,7 +240,8 @@ def test_the_digest_is_the_same_in_another_process():
         "rng = np.random.default_rng(11)\n"
         "for tau in rng.uniform(-0.5, 0.5, (300, 6, 3)): w.step_arrays(tau)\n"
         "print(hashlib.sha256(w.state_digest_bytes()).hexdigest())\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         timeout=600)
     w = World(terrain=FLAT)
     w.reset()
     for tau in np.random.default_rng(11).uniform(-0.5, 0.5, (300, 6, 3)):
