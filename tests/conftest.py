@@ -13,9 +13,8 @@ from mrowa.host import twin
 
 # The outside tools the tests use (README.md, "Set up and run"); .ci/run installs them.
 TOOLS = {
-    "sigrok-cli": ("tests/test_bus_trace.py: the VCD decodes back to the frame log",
-                   "apt-get install sigrok-cli"),
-    "chromium": ("tests/test_host_dashboard_browser.py: the dashboard in a browser",
+    "sigrok-cli": ("the VCD decode check (tests/test_bus_trace.py)", "apt-get install sigrok-cli"),
+    "chromium": ("the dashboard's browser test (tests/test_host_dashboard_browser.py)",
                  "apt-get install chromium chromium-driver"),
 }
 
@@ -36,7 +35,7 @@ def needs_tool(name: str) -> str:
     if path:
         return path
     what, install = TOOLS.get(name, ("a test", f"install {name}"))
-    why = f"{name.upper()} IS NOT INSTALLED: {what} did not run ({install}; .ci/run installs it)"
+    why = f"{name.upper()} IS NOT INSTALLED, so {what} did not run ({install}; .ci/run does it)"
     if under_ci():
         pytest.fail(f"CI=true and {why}", pytrace=False)
     pytest.skip(why)
