@@ -1,7 +1,7 @@
 """The generic sweep runner: JSONL as points finish, resume, local pool, Dask."""
 
 import json
-import socket
+import re
 import subprocess
 import sys
 
@@ -85,20 +85,17 @@ def test_local_pool_equals_inline(tmp_path):
     assert len((tmp_path / "b.jsonl").read_text().splitlines()) == len(pts)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_dask_local_cluster(tmp_path):
-    distributed = pytest.importorskip("distributed")
-    port = _free_port()
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  host="127.0.0.1", scheduler_port=port,
-                                  dashboard_address=None,
-                                  local_directory=str(tmp_path / "dask")) as cluster:   # not /tmp
-        assert cluster.scheduler_address == f"tcp://127.0.0.1:{port}"
+    import dask
+    import distributed          # a dependency (pyproject.toml): missing is a failure, not a skip
+    # port 0: the kernel picks a free one as it binds (a port looked up first could be
+    # taken by another process before the scheduler binds it)
+    # Dask's scratch space and its locks in the test's folder, not the shared /tmp
+    with dask.config.set({"temporary-directory": str(tmp_path / "dask")}), \
+            distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                     host="127.0.0.1", scheduler_port=0,
+                                     dashboard_address=None) as cluster:
+        assert re.fullmatch(r"tcp://127\.0\.0\.1:\d+", cluster.scheduler_address)
         pts = cheap_points()
         out = tmp_path / "d.jsonl"
         rep = sweep.run_sweep(crc_point, pts, out, scheduler=cluster.scheduler_address)
