@@ -68,6 +68,7 @@ def test_a_line_that_is_not_a_truth_line_is_none(line):
 
 def test_the_launcher_hands_truth_lines_on_and_ignores_the_rest(tmp_path):
     from mrowa.cluster.launcher import Progress, _watch
+    from mrowa.cluster.options import RunOptions
     from mrowa.cluster.world_node import RESULT_PREFIX
     script = ("import sys\n"
               "print('progress 100000000 1000000000')\n"
@@ -77,7 +78,7 @@ def test_the_launcher_hands_truth_lines_on_and_ignores_the_rest(tmp_path):
               "print('truth 200000000 -1 60 10850 0 0 -3141593')\n")
     world = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, cwd=tmp_path)
     got = []
-    first, result = _watch(world, [world], Progress(False), RESULT_PREFIX, on_truth=got.append)
+    first, result = _watch(world, Progress(False), RESULT_PREFIX, RunOptions(), on_truth=got.append)
     world.stdout.close()
     assert first is not None and result is None          # no result line: none
     assert [t.t_ns for t in got] == [100_000_000, 200_000_000]
