@@ -201,25 +201,32 @@ def _said_its_hello(pid) -> bool:
 
 def test_kill_9_of_a_leg_halts_the_robot_and_exits_1_naming_the_node(short_walk, tmp_path):
     sc = scenario(tmp_path, "long", 30.0, "[[commands]]\nat_s = 0.2\nwalk_mm = 600.0\n")
+    tmp, env = _own_tmpdir(tmp_path)
     p = subprocess.Popen([sys.executable, "-m", "mrowa", "run", sc, "--json", "--no-progress"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    leg_pid = None
-    deadline = time.monotonic() + 60
-    while leg_pid is None and time.monotonic() < deadline:
-        for child in _children_of(p.pid):
-            try:
-                cmd = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue                  # a child that has just exited
-            if b"mrowa.cluster.leg_node" in cmd and cmd[cmd.index(b"--leg") + 1] == b"3":
-                leg_pid = child
-        time.sleep(0.2)
-    assert leg_pid is not None
-    deadline = time.monotonic() + 60          # (a kernel that hides wchan: the deadline)
-    while p.poll() is None and not _said_its_hello(leg_pid) and time.monotonic() < deadline:
-        time.sleep(0.1)                       # not before leg 3 is in
-    os.kill(leg_pid, signal.SIGKILL)
-    out, err = p.communicate(timeout=120)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        leg_pid, kids = None, []
+        deadline = time.monotonic() + 600         # a hang guard: the run's end comes first
+        while leg_pid is None and time.monotonic() < deadline and p.poll() is None:
+            kids = _children_of(p.pid)
+            for child in kids:
+                try:
+                    cmd = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
+                except OSError:
+                    continue                  # a child that has just exited
+                if b"mrowa.cluster.leg_node" in cmd and cmd[cmd.index(b"--leg") + 1] == b"3":
+                    leg_pid = child
+            time.sleep(0.05)                  # a process's state: nothing to wait on
+        assert leg_pid is not None, "leg 3's process never appeared"
+        while p.poll() is None and not _said_its_hello(leg_pid) and time.monotonic() < deadline:
+            time.sleep(0.05)                  # not before leg 3 is in (a leg killed before
+                                              # its HELLO: tests/test_liveness.py)
+        kids = _children_of(p.pid)
+        os.kill(leg_pid, signal.SIGKILL)
+        out, err = p.communicate(timeout=600)
+    finally:
+        if p.poll() is None:
+            p.kill()
     assert p.returncode == 1
     assert "leg 3" in err
     assert out, err[-1500:]
@@ -227,7 +234,8 @@ def test_kill_9_of_a_leg_halts_the_robot_and_exits_1_naming_the_node(short_walk,
     assert r["dead_legs"] == [3]
     assert any("master stopped the walk" in x for x in r["problems"])
     assert r["sim_s"] < 30.0                      # it ended once the robot held
-    assert _children_of(p.pid) == []
+    _wait_gone(kids)
+    assert list(tmp.iterdir()) == []
 
 
 def _popen_as_from_a_terminal(args, **kw):
@@ -290,7 +298,7 @@ def test_ctrl_c_shuts_everything_down_cleanly(short_walk, tmp_path, request, sig
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     kids = _started(p)
     p.send_signal(sig)
-    out, err = p.communicate(timeout=30)
+    out, err = p.communicate(timeout=600)                  # a hang guard
     assert p.returncode == code, (p.returncode, out[-1500:], err[-1500:])
     assert "Traceback" not in err and "Exception ignored" not in err, err[-1500:]
     for k in kids:

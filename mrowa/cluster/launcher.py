@@ -125,6 +125,9 @@ def launch(opts: RunOptions, progress: bool = True, on_start=None, on_truth=None
             signal.signal(sig, handler)
 
 
+MAX_SOCKET_PATH = 107             # sun_path is 108 bytes with its terminating NUL
+
+
 class OutsideLeg:
     """A leg node that is not the built-in one: COMMAND under the conformance suite's
     contract (docs/conformance.md: shlex-split, never a shell; {socket}, {leg}, {config}
@@ -143,6 +146,10 @@ class OutsideLeg:
         self.leg = leg
         self.command = command
         self.path = os.path.join(tempfile.gettempdir(), f"mrowa-leg{leg}-{secrets.token_hex(8)}.sock")
+        if len(os.fsencode(self.path)) > MAX_SOCKET_PATH:
+            raise InputError(f"argument --leg-node: the socket's path {self.path} is longer than "
+                             f"a UNIX socket takes ({MAX_SOCKET_PATH} bytes): set TMPDIR to a "
+                             f"shorter folder")
         probe = command_argv(command, {"socket": self.path, "leg": str(leg), "config": "CONFIG"},
                              argument="--leg-node")
         if shutil.which(probe[0]) is None:
