@@ -4,6 +4,10 @@ sigrok-cli's `spi` decoder reads back to the logged bytes: the legs' chip-select
 mode 0, the IMU's (CS6) in mode 3, where SCLK idles high. A run writing traces into a
 folder names them frames.jsonl and bus.vcd.
 
+Each trace is written to a temporary name and renamed when closed (mrowa/outfiles.py):
+a trace under its name is whole. A write that fails (a full disk) gives the trace up,
+its temporary file removed, and sets `error`; `close()` then raises it (OutputError).
+
 The waveform shows each line as its receiver saw it: CSn low only where a leg saw its
 chip-select, MOSI as the receiving leg clocked it in, MISO as the master clocked it in.
 """
@@ -17,6 +21,7 @@ from mrowa.bus.faults import CS_COUNT, IMU_CS
 from mrowa.bus.spi import TransferResult
 from mrowa.firmware.protocol import adis16405 as imu
 from mrowa.firmware.protocol.codec import FrameError
+from mrowa.outfiles import StreamFile
 
 FRAMES_NAME = "frames.jsonl"
 VCD_NAME = "bus.vcd"
@@ -27,11 +32,13 @@ class FrameLog:
 
     def __init__(self, path: str | Path, decode: bool = True):
         self.path = Path(path)
-        self.f = self.path.open("w", encoding="utf-8")
+        self.f = StreamFile(self.path, encoding="utf-8")
         self.decode = decode
         self._imu = ImuWords()
 
     def write(self, r: TransferResult, wire) -> None:
+        if self.f.closed:
+            return
         main = next((d for d in r.deliveries if d.to_cs == r.cs), r.deliveries[0])
         obj = {
             "t_ns": r.t_ns, "end_ns": r.end_ns, "cs": r.cs, "cs_mask": r.cs_mask,
@@ -47,8 +54,15 @@ class FrameLog:
             obj["decoded"] = self._imu.decode(r) if r.cs == IMU_CS else _decode(r, wire)
         self.f.write(json.dumps(obj, separators=(",", ":")) + "\n")
 
+    @property
+    def error(self) -> str | None:
+        return self.f.error
+
+    def abort(self) -> None:
+        self.f.abort()
+
     def close(self) -> None:
-        self.f.close()
+        self.f.commit()
 
 
 def _decode(r: TransferResult, wire) -> dict:
@@ -114,7 +128,7 @@ class VcdWriter:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        self.f = self.path.open("w", encoding="ascii")
+        self.f = StreamFile(self.path, encoding="ascii")
         self.ids = {name: chr(33 + i) for i, name in enumerate(self.SIGNALS)}
         self.f.write("$date MROWA bus trace $end\n$version mrowa bus.trace $end\n"
                      "$timescale 1ns $end\n$scope module spi $end\n")
@@ -139,9 +153,16 @@ class VcdWriter:
         self.level.update(changes)
         self.f.write("\n".join(out) + "\n")
 
+    @property
+    def error(self) -> str | None:
+        return self.f.error
+
+    def abort(self) -> None:
+        self.f.abort()
+
     def write(self, r: TransferResult, wire) -> None:
         n = len(r.miso)
-        if n == 0:
+        if n == 0 or self.f.closed:
             return
         mosi = r.mosi if r.mosi else r.sent_mosi[:n]
         rate2 = 2 * r.bit_rate
@@ -175,10 +196,9 @@ class VcdWriter:
                                    **{k: 1 for k in cs_low}})
 
     def close(self) -> None:
-        if self.f.closed:
-            return
-        self.f.write(f"#{self.t + 1}\n")
-        self.f.close()
+        if not self.f.closed:
+            self.f.write(f"#{self.t + 1}\n")
+        self.f.commit()
 
 
 class TraceDir:
@@ -194,9 +214,19 @@ class TraceDir:
         self.frames.write(r, wire)
         self.vcd.write(r, wire)
 
+    @property
+    def error(self) -> str | None:
+        return self.frames.error or self.vcd.error
+
+    def abort(self) -> None:
+        self.frames.abort()
+        self.vcd.abort()
+
     def close(self) -> None:
-        self.frames.close()
-        self.vcd.close()
+        try:
+            self.frames.close()
+        finally:
+            self.vcd.close()
 
     def __enter__(self):
         return self

@@ -111,18 +111,25 @@ class HeightMap:
         return a["mean_mm"] - terrain.height_mm(gx, gy)
 
     # -- files -----------------------------------------------------------------------
-    def save(self, out_dir: str | Path, terrain=None) -> dict[str, str]:
-        """map.npy (a structured dict: mean, count, spread, centres), map.png and, with
-        the terrain, map_error.png."""
+    def save(self, out_dir: str | Path, terrain=None,
+             files: dict[str, str] | None = None) -> dict[str, str]:
+        """map.npy (a structured dict: mean, count, spread, centres), map_axes.npy,
+        map.png and, with the terrain, map_error.png; each whole under its name or not
+        at all (mrowa/outfiles.py), added to `files` as written. OutputError on the
+        first that cannot be written."""
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        from mrowa.outfiles import replacing
         out = Path(out_dir)
         a = self.arrays()
-        files = {"map_npy": str(out / "map.npy"), "map_png": str(out / "map.png")}
+        files = {} if files is None else files
         stack = np.stack([a["mean_mm"], a["count"].astype(float), a["spread_mm"]])
-        np.save(files["map_npy"], stack)          # [mean, count, spread], rows along +Y
-        np.save(out / "map_axes.npy", np.concatenate([[self.cell_mm], a["x_mm"], a["y_mm"]]))
+        with replacing(out / "map.npy") as tmp:
+            np.save(tmp, stack)                   # [mean, count, spread], rows along +Y
+        files["map_npy"] = str(out / "map.npy")
+        with replacing(out / "map_axes.npy") as tmp:
+            np.save(tmp, np.concatenate([[self.cell_mm], a["x_mm"], a["y_mm"]]))
         ext = [a["x_mm"][0] - self.cell_mm / 2, a["x_mm"][-1] + self.cell_mm / 2,
                a["y_mm"][0] - self.cell_mm / 2, a["y_mm"][-1] + self.cell_mm / 2]
         for name, data, cmap, label in (
@@ -132,7 +139,7 @@ class HeightMap:
                 if terrain is None:
                     continue
                 data = self.error_array(terrain)
-                files[name] = str(out / "map_error.png")
+            path = out / ("map.png" if name == "map_png" else "map_error.png")
             fig, ax = plt.subplots(figsize=(5, 7))
             kw = {}
             if name == "map_error_png":
@@ -146,8 +153,12 @@ class HeightMap:
             ax.set_title(f"terrain map, {self.cell_mm:g} mm cells" if name == "map_png"
                          else "map - ground truth", fontsize=10)
             fig.tight_layout()
-            fig.savefig(files[name], dpi=100)
-            plt.close(fig)
+            try:
+                with replacing(path) as tmp:
+                    fig.savefig(tmp, dpi=100)
+            finally:
+                plt.close(fig)
+            files[name] = str(path)
         return files
 
 

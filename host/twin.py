@@ -67,7 +67,8 @@ def loop(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
 
     def finish(result: dict) -> HostedRun:
         out = HostedRun(result, master, far, world_host.map)
-        out.summary = world_host.finish(opts.out_dir)
+        out.summary = world_host.finish(opts.out_dir if world.output_error is None else None)
+        out.summary.pop("output_error", None)       # the loop's result has it
         out.summary.update(summary(out))
         out.summary["uart"] = out.summary["host_link"]["uart"]
         return out

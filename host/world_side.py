@@ -91,5 +91,10 @@ class WorldHost:
         if hasattr(self.far, "close"):
             self.far.close()
         if out_dir:
-            s["files"] = self.map.save(out_dir, self.terrain)
+            from mrowa.errors import OutputError
+            s["files"] = {}
+            try:
+                self.map.save(out_dir, self.terrain, s["files"])
+            except OutputError as e:            # the world's loop reports it
+                s["output_error"] = f"{e}: the run's remaining files were not written"
         return s

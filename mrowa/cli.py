@@ -11,7 +11,7 @@ import importlib
 import sys
 
 from mrowa import __version__
-from mrowa.errors import CheckFailed, InputError, Terminated
+from mrowa.errors import CheckFailed, InputError, OutputError, Terminated
 
 # Each module has register(subparsers); the parser it adds sets `func(args) -> int`.
 COMMAND_MODULES = (
@@ -52,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"mrowa {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except OutputError as e:
+        print(f"mrowa {args.command}: {e}", file=sys.stderr)
+        return 1
     except CheckFailed as e:
         print(f"mrowa {args.command}: check failed: {e}", file=sys.stderr)
         return 1

@@ -19,3 +19,9 @@ class Terminated(BaseException):
     def __init__(self, signum: int):
         super().__init__(signum)
         self.signum = signum
+
+
+class OutputError(CheckFailed):
+    """An output file could not be written (a full disk, a folder gone): exit code 1.
+    The message is one line naming the file; nothing half-written is left under its
+    name (mrowa/outfiles.py)."""

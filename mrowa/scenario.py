@@ -14,6 +14,8 @@ A scenario has these top-level tables, each optional:
   [model]      the robot's mechanics (plant/model.py; mrowa/data/model.toml)
   [start]      where the robot is put down: x_mm, y_mm, yaw_deg
   [host]       a scripted host session over the UART (host/session.py)
+  [expect]     what a good run is: falls, halts, min_/max_distance_mm,
+               min_/max_heading_deg, min_margin_mm (docs/cluster.md "Run outcomes")
 Each subsystem validates its own table; an unknown key anywhere is an error naming the
 file and the key.
 """
@@ -31,7 +33,7 @@ from mrowa.firmware import gait
 from mrowa.firmware.master import walk
 
 SECTIONS = {"scenario", "geometry", "gait", "cluster", "master", "commands", "bus", "terrain",
-            "model", "start", "host"}
+            "model", "start", "host", "expect"}
 
 
 @dataclass(frozen=True)
@@ -99,6 +101,7 @@ class Scenario:
     initial_pose: Any                  # plant.world.InitialPose
     raw: dict[str, Any]
     host: Any = None                   # host.session.HostSessionConfig, None without [host]
+    expect: "Expect" = None            # [expect]; from_table fills it in (no table: Expect())
 
     @property
     def duration_ns(self) -> int:
@@ -274,8 +277,59 @@ def from_table(raw: dict[str, Any], source: str) -> Scenario:
     if "host" in raw:
         from mrowa.host.session import parse_host_session
         host = parse_host_session(raw["host"], where / "host")
+    expect = _expect(raw, where / "expect")
     return Scenario(name, source, seed, duration, geom, g, cluster, master, cmds, bus, terrain,
-                    model, start, raw, host)
+                    model, start, raw, host, expect)
+
+
+# -- [expect]: what a good run of the scenario is (docs/cluster.md "Run outcomes") ----------
+
+@dataclass(frozen=True)
+class Expect:
+    """The bounds a run is judged by (mrowa/cluster/outcome.py); None is unbounded. Falls
+    and halts are allowances, 0 without a table: a run that falls or halts has failed
+    unless its scenario says it may. Distance and heading are judged on a run that
+    reached its end (the scenario's duration, or its commands done), the rest always."""
+
+    falls: int = 0                     # falls allowed
+    halts: int = 0                     # the master stopping the walk (0 or 1: it stops once)
+    min_distance_mm: float | None = None     # the body's displacement, its starting frame
+    max_distance_mm: float | None = None
+    min_heading_deg: float | None = None     # its yaw change, unwrapped
+    max_heading_deg: float | None = None
+    min_margin_mm: float | None = None       # the least static stability margin
+    stated: bool = False               # the scenario has an [expect] table
+
+
+EXPECT_KEYS = ("falls", "halts", "min_distance_mm", "max_distance_mm", "min_heading_deg",
+               "max_heading_deg", "min_margin_mm")
+# the default course's good run: no fall, no halt, up the ramp onto the plateau (2.369 m
+# walked of the 2.4 m commanded; a stall on the ramp ends short of 2.1 m), the heading kept
+# within 20° (the tight reference ends at -17.1°, windowed at +0.2°). The stability margin
+# is not bounded: the course dips below zero (-6.0 mm at 119 gait ticks, docs/cluster.md),
+# a known open item
+DEFAULT_EXPECT = {"falls": 0, "halts": 0, "min_distance_mm": 2200.0, "max_distance_mm": 2600.0,
+                  "min_heading_deg": -20.0, "max_heading_deg": 20.0}
+
+
+def _expect(raw: dict[str, Any], where: Where) -> Expect:
+    if "expect" not in raw:
+        return Expect()
+    t = table(raw["expect"], where)
+    reject_unknown(t, set(EXPECT_KEYS), where)
+    kw: dict[str, Any] = {"stated": True}
+    if "falls" in t:
+        kw["falls"] = as_int(t["falls"], where / "falls", lo=0, hi=1_000_000)
+    if "halts" in t:
+        kw["halts"] = as_int(t["halts"], where / "halts", lo=0, hi=1)
+    for key in EXPECT_KEYS[2:]:          # the bounds: mm or degrees, far past any walk
+        if key in t:
+            kw[key] = as_float(t[key], where / key, lo=-1e6, hi=1e6)
+    for k in ("distance_mm", "heading_deg"):
+        lo, hi = kw.get(f"min_{k}"), kw.get(f"max_{k}")
+        if lo is not None and hi is not None and lo > hi:
+            raise (where / f"max_{k}").error(f"{hi:g} is below min_{k} = {lo:g}")
+    return Expect(**kw)
 
 
 def load(path: str) -> Scenario:
@@ -283,4 +337,4 @@ def load(path: str) -> Scenario:
 
 
 def default() -> Scenario:
-    return from_table({}, "built-in default scenario")
+    return from_table({"expect": DEFAULT_EXPECT}, "built-in default scenario")

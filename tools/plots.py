@@ -1,4 +1,5 @@
-"""PNG plots (matplotlib, Agg backend: no display needed)."""
+"""PNG plots (matplotlib, Agg backend: no display needed), each written whole under its
+name or not at all (`save`, mrowa/outfiles.py: OutputError naming the file)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,18 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mrowa.firmware.kinematics import leg_to_robot  # noqa: E402
+from mrowa.outfiles import replacing  # noqa: E402
 
 LEG_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+
+
+def save(fig, path: str, dpi: int) -> None:
+    """The figure to `path` by way of a temporary name, and closed."""
+    try:
+        with replacing(path) as tmp:
+            fig.savefig(tmp, dpi=dpi)
+    finally:
+        plt.close(fig)
 
 
 def stance_intervals(stages: Sequence, i: int) -> list[tuple[int, int]]:
@@ -52,8 +63,7 @@ def plot_gait(stages: Sequence, legs: Sequence, path: str) -> None:
              yticks=[1, 2, 3, 4, 5, 6])
     ax_t.invert_yaxis()
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save(fig, path, dpi=90)
 
 
 def plot_body_path(gt: dict, terrain, path: str) -> None:
@@ -79,8 +89,7 @@ def plot_body_path(gt: dict, terrain, path: str) -> None:
     ax.set(title="body path and foot contacts", xlabel="world X mm", ylabel="world Y mm")
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save(fig, path, dpi=90)
 
 
 def plot_joint_tracking(t_ns, q_ref_rad, q_rad, leg: int, path: str) -> None:
@@ -95,8 +104,7 @@ def plot_joint_tracking(t_ns, q_ref_rad, q_rad, leg: int, path: str) -> None:
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("t s")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save(fig, path, dpi=90)
 
 
 def plot_contact_timing(t_ns, contact, path: str) -> None:
@@ -114,5 +122,4 @@ def plot_contact_timing(t_ns, contact, path: str) -> None:
            yticks=[1, 2, 3, 4, 5, 6])
     ax.invert_yaxis()
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save(fig, path, dpi=90)

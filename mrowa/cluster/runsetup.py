@@ -40,6 +40,7 @@ class RunSetup:
     faults: faults_mod.FaultChain
     coupling: str = "windowed"     # docs/node-link.md: "windowed" or "tight"
     intended_mm: dict[int, list] = field(default_factory=dict)   # leg -> [(due ns, target)]
+    output_error: str | None = None      # the --out file that could not be written
 
     @property
     def window_ns(self) -> int:
@@ -103,7 +104,12 @@ class RunSetup:
         return out
 
     def summary(self, world, wire, ledger, stats, t_ns: int, problems: list[str],
-                commanded, legs, wall0: float, imu=None) -> dict:
+                commanded, legs, wall0: float, imu=None, events=None,
+                traces: dict[str, str] | None = None, write: bool = True) -> dict:
+        """The run's summary; with --out (and `write`: no output has failed yet) the
+        ground truth and the plots written, `traces` (the traces closed whole) listed
+        with them. A file that cannot be written is a problem, and the rest are not
+        written."""
         sc = self.scenario
         last = stats.samples[-1][1] if stats.samples else world.ground_truth()
         start = stats.t0_body if stats.t0_body is not None else last.body_position_mm[:2]
@@ -140,9 +146,15 @@ class RunSetup:
         h.update(wire.digest().encode())
         h.update(world.state_digest_bytes())
         h.update(json.dumps(ledger_json, sort_keys=True).encode())
-        files = {}
-        if self.opts.out_dir:
-            files = self.write_outputs(world, stats)
+        files = dict(traces or {})
+        problems = list(problems)
+        if self.opts.out_dir and write:
+            from mrowa.errors import OutputError
+            try:
+                self.write_outputs(world, stats, files)
+            except OutputError as e:
+                self.output_error = f"{e}: the run's remaining files were not written"
+                problems.append(self.output_error)
         n_err = stats.n_foot_error
         out = {
             "scenario": sc.name,
@@ -174,31 +186,44 @@ class RunSetup:
             "digest": h.hexdigest(),
         }
         out.update(attitude_summary(stats, imu))
+        # the run against its scenario's [expect]: a fall, a halt, a bound broken
+        from mrowa.cluster import outcome
+        ev = events if events is not None else outcome.Events()
+        from mrowa.scenario import Expect
+        judged, out["expect"] = outcome.judge(sc.expect or Expect(), out, ev)
+        out["problems"] = list(problems) + judged
+        out["halts"] = int(ev.halt_ns is not None)
+        out["halted_at_s"] = ev.halt_ns / 1e9 if ev.halt_ns is not None else None
         return out
 
-    def write_outputs(self, world, stats) -> dict[str, str]:
+    def write_outputs(self, world, stats, files: dict[str, str]) -> dict[str, str]:
+        """ground_truth.npz and the three plots, each whole under its name or not at all
+        (mrowa/outfiles.py), added to `files` as they are written; OutputError on the
+        first that cannot be."""
+        from mrowa.outfiles import replacing
         from mrowa.plant.world import GroundTruthLog
         from mrowa.tools import plots
         out = Path(self.opts.out_dir)
         log = GroundTruthLog()
         for _, gt, _, _ in stats.samples:
             log.append(gt)
-        gt_path = out / "ground_truth.npz"
-        log.save_npz(str(gt_path), self.scenario.terrain)
         t = np.array([s[0] for s in stats.samples], dtype=np.int64)
         q_ref = np.array([s[2] for s in stats.samples])
         q = np.array([s[3] for s in stats.samples])
-        files = {"ground_truth": str(gt_path)}
-        files["path_png"] = str(out / "path.png")
-        plots.plot_body_path(log.as_arrays(), self.scenario.terrain, files["path_png"])
-        files["joints_png"] = str(out / "joints_leg1.png")
-        plots.plot_joint_tracking(t, q_ref[:, 0], q[:, 0], 1, files["joints_png"])
-        files["gait_png"] = str(out / "gait_timing.png")
-        plots.plot_contact_timing(t, log.as_arrays()["foot_contact"], files["gait_png"])
-        from mrowa.bus.trace import FRAMES_NAME, VCD_NAME
-        files["frames"] = str(out / FRAMES_NAME)
-        if self.opts.vcd:
-            files["vcd"] = str(out / VCD_NAME)
+        arrays = log.as_arrays()
+        writers = (
+            ("ground_truth", "ground_truth.npz",
+             lambda p: log.save_npz(p, self.scenario.terrain)),
+            ("path_png", "path.png",
+             lambda p: plots.plot_body_path(arrays, self.scenario.terrain, p)),
+            ("joints_png", "joints_leg1.png",
+             lambda p: plots.plot_joint_tracking(t, q_ref[:, 0], q[:, 0], 1, p)),
+            ("gait_png", "gait_timing.png",
+             lambda p: plots.plot_contact_timing(t, arrays["foot_contact"], p)))
+        for key, name, write in writers:
+            with replacing(out / name) as tmp:
+                write(tmp)
+            files[key] = str(out / name)
         return files
 
 

@@ -32,7 +32,7 @@ import numpy as np
 from mrowa.bus import nodelink
 from mrowa.bus.ledger import Ledger
 from mrowa.bus.spi import SpiWire
-from mrowa.cluster import runsetup
+from mrowa.cluster import outcome, runsetup
 from mrowa.cluster.options import RunOptions
 from mrowa.host.world_side import WorldHost
 
@@ -136,6 +136,8 @@ class Stats:
     margin_ticks_below_zero: int = 0     # ... and those with the margin below zero
     falls: int = 0
     fallen: bool = False
+    fall_ns: int | None = None           # the first fall, and how (mrowa/cluster/outcome.py)
+    fall_why: str = ""
     max_foot_error_mm: float = 0.0
     sum_sq_foot_error: float = 0.0
     n_foot_error: int = 0
@@ -212,9 +214,13 @@ class WorldLoop:
         self.world = setup.world()
         self.timestep = self.world.timestep_ns
         self.ledger = Ledger()
+        # --out's traces, each under a temporary name until the run closes it whole; a
+        # trace that fails to write (a full disk) stops the run at the window's end
+        self.traces = setup.tracers()
+        self.output_error: str | None = None
         self.wire = SpiWire(setup.frame_len, bit_rate=setup.bit_rate, faults=setup.faults,
                             ledger=self.ledger, codec=setup.codec, judge=self._judge_miso,
-                            tracers=tuple(setup.tracers()), cs_modes=runsetup.CS_MODES)
+                            tracers=tuple(self.traces), cs_modes=runsetup.CS_MODES)
         for i, leg in self.legs.items():
             self.wire.attach(i - 1, leg)
         self.imu = setup.imu(self.world, self.wire)   # the localisation module on CS6, if fitted
@@ -255,6 +261,7 @@ class WorldLoop:
         self.t = 0
         self.end_ns = setup.duration_ns
         self.halted_at: int | None = None
+        self.halted_leg = 0
         self.done_at: int | None = None
         self.next_sample = 0
         self.next_progress = 0
@@ -276,6 +283,10 @@ class WorldLoop:
             if self.master_pending:
                 self._send_master(self.t, uart=False)
                 self._recv_master(self.t, count=False)
+        except BaseException:
+            for tr in self.traces:           # no half-written trace, even on Ctrl-C
+                tr.abort()
+            raise
         finally:
             self._shutdown()
         return self._summary()
@@ -409,10 +420,10 @@ class WorldLoop:
             self.attitudes.append((dm.idle_until_ns - self.gait_tick_ns, dm.attitude_rad))
         self.master_idle_until = dm.idle_until_ns
         if self.master_state == nodelink.MASTER_HALTED and self.halted_at is None:
+            # a problem unless the scenario's [expect] allows it (mrowa/cluster/outcome.py)
             self.halted_at = t_end
+            self.halted_leg = self.failed_leg
             self.end_ns = min(self.end_ns, t_end + HOLD_AFTER_HALT_NS)
-            self.problems.append(f"the master stopped the walk at t = {t_end / 1e9:.3f} s: "
-                                 f"leg {self.failed_leg} failed its link")
         if self.master_state == nodelink.MASTER_DONE and self.done_at is None:
             self.done_at = t_end
             self.end_ns = min(self.end_ns, t_end + SETTLE_AFTER_DONE_NS)
@@ -590,6 +601,10 @@ class WorldLoop:
         fallen = gt.body_on_ground or tilt > FALL_TILT_DEG
         if fallen and not stats.fallen:
             stats.falls += 1
+            if stats.fall_ns is None:
+                stats.fall_ns = t_ns
+                stats.fall_why = ("its body plate touched the ground" if gt.body_on_ground else
+                                  f"the body tilted {tilt:.0f}°, past {FALL_TILT_DEG:g}°")
         stats.fallen = fallen
         for e in setup.foot_errors_mm(q, t_ns):
             stats.max_foot_error_mm = max(stats.max_foot_error_mm, e)
@@ -613,6 +628,11 @@ class WorldLoop:
     # -- pacing -----------------------------------------------------------------------
 
     def _pace(self, t: int) -> bool:
+        if self.output_error is None:
+            failed = next((tr.error for tr in self.traces if tr.error), None)
+            if failed is not None:
+                self._output_failed(f"{failed}: the run stopped at t = {t / 1e9:.3f} s")
+                return False
         if t >= self.next_progress:
             while self.next_progress <= t:
                 self.next_progress += PROGRESS_EVERY_NS
@@ -640,6 +660,41 @@ class WorldLoop:
             except OSError:
                 pass
 
+    def _events(self) -> outcome.Events:
+        sc = self.setup.scenario
+        reached = self.t >= sc.duration_ns or self.done_at is not None
+        why = "" if reached else (
+            f"distance and heading not judged: the run ended at t = {self.t / 1e9:.3f} s, "
+            f"before the scenario's {sc.duration_s:g} s and with its walk not done")
+        return outcome.Events(self.stats.fall_ns, self.stats.fall_why, self.halted_at,
+                              self.halted_leg, reached, why)
+
+    def _output_failed(self, problem: str) -> None:
+        """An output file could not be written: the run stops, every trace is given up
+        (none is left half-written) and no further file is written."""
+        self.output_error = problem
+        self.problems.append(problem)
+        for tr in self.traces:
+            tr.abort()
+
+    def _close_traces(self) -> dict[str, str]:
+        """The traces closed, each renamed to its name once whole; the files written."""
+        from mrowa.bus.trace import FrameLog
+        from mrowa.errors import OutputError
+        files = {}
+        for tr in self.traces:
+            if self.output_error is not None:
+                tr.abort()
+                continue
+            try:
+                tr.close()
+            except OutputError as e:
+                self._output_failed(f"{e}: the run's remaining files were not written")
+                continue
+            files["frames" if isinstance(tr, FrameLog) else "vcd"] = str(tr.path)
+        self.wire.tracers = []
+        return files
+
     def _summary(self) -> dict:
         # frames still in flight when the run ended never got a verdict: book them as lost
         for d in self.master_waiting + self.master_pending:
@@ -647,11 +702,19 @@ class WorldLoop:
         for leg in self.legs.values():
             for d in leg.waiting + leg.pending:
                 d.resolve(False, "run ended")
-        self.wire.finish()                 # closes the traces, checks the ledger invariant
+        traces = self._close_traces()
+        self.wire.finish()                 # checks the ledger invariant
         self.progress(self.t, self.end_ns)
         result = self.setup.summary(self.world, self.wire, self.ledger, self.stats, self.t,
-                                    self.problems, self.commanded, self.legs, self.wall0, self.imu)
-        host_result = self.host.finish(self.opts.out_dir)
+                                    self.problems, self.commanded, self.legs, self.wall0, self.imu,
+                                    events=self._events(), traces=traces,
+                                    write=self.output_error is None)
+        self.output_error = self.output_error or self.setup.output_error
+        host_result = self.host.finish(self.opts.out_dir if self.output_error is None else None)
+        failed = host_result.pop("output_error", None)
+        if failed is not None:
+            self.output_error = failed
+            result["problems"].append(failed)
         result["files"].update(host_result.pop("files", {}))
         result.update(host_result)
         q = self.quanta

@@ -77,6 +77,9 @@ def junit(r: SuiteResult) -> ET.ElementTree:
 
 
 def write_junit(r: SuiteResult, path: Path) -> None:
+    """Whole under its name or not at all (mrowa/outfiles.py: OutputError naming it)."""
+    from mrowa.outfiles import replacing
     tree = junit(r)
     ET.indent(tree)
-    tree.write(path, encoding="utf-8", xml_declaration=True)
+    with replacing(path) as tmp:
+        tree.write(tmp, encoding="utf-8", xml_declaration=True)

@@ -84,7 +84,8 @@ def summarise(run: dict) -> dict[str, Any]:
             "min_stability_margin_mm": run.get("min_stability_margin_mm"),
             "distance_m": run.get("distance_m"), "heading_deg": run.get("heading_deg"),
             "sim_s": run.get("sim_s"), "rtf": run.get("rtf"), "digest": run.get("digest"),
-            "halted": any("master stopped the walk" in p for p in run.get("problems", []))}
+            "halted": bool(run.get("halts")) or any("master stopped the walk" in p
+                                                    for p in run.get("problems", []))}
 
 
 def cluster_point(params: dict, runner: Runner | None = None) -> dict[str, Any]:
@@ -162,8 +163,8 @@ def plot(summ: list[dict], path: str) -> None:
         ax.grid(True, which="both", alpha=0.3)
     axes.flat[0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    from mrowa.tools.plots import save
+    save(fig, path, dpi=110)
 
 
 def mrowa_run_supports_sweep() -> tuple[bool, str]:

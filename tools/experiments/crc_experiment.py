@@ -224,5 +224,5 @@ def plot(rows: list[dict], path: str) -> None:
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    from mrowa.tools.plots import save
+    save(fig, path, dpi=120)

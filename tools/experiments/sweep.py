@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from mrowa.errors import InputError
+from mrowa.errors import InputError, OutputError
+from mrowa.outfiles import describe
 
 PointFn = Callable[[dict], dict]
 
@@ -84,27 +85,46 @@ class SweepReport:
 
 
 class _Writer:
+    """The results file, appended a whole line at a time (straight to the descriptor,
+    so nothing half-written waits in a buffer)."""
+
     def __init__(self, path: Path | None):
-        self.f = None
+        self.fd = None
+        self.path = path
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
             # a torn last line from a crash must not glue onto the next record
             needs_nl = path.exists() and path.stat().st_size > 0 and \
                 path.read_bytes()[-1:] != b"\n"
-            self.f = path.open("a")
+            self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
             if needs_nl:
-                self.f.write("\n")
+                self._append(b"\n")
 
     def write(self, rec: dict) -> None:
-        if self.f is None:
-            return
-        self.f.write(json.dumps(rec, sort_keys=True) + "\n")
-        self.f.flush()
-        os.fsync(self.f.fileno())
+        if self.fd is not None:
+            self._append((json.dumps(rec, sort_keys=True) + "\n").encode())
+
+    def _append(self, data: bytes) -> None:
+        """All of `data` or none: a line that cannot be written whole (a full disk) is
+        cut off again, so the file holds whole records only, and OutputError names it."""
+        size = os.fstat(self.fd).st_size
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self.fd, view):]
+            os.fsync(self.fd)
+        except OSError as e:
+            try:
+                os.ftruncate(self.fd, size)
+            except OSError:
+                pass                 # then a torn last line, which read_results skips
+            self.close()
+            raise OutputError(describe(self.path, e)) from None
 
     def close(self) -> None:
-        if self.f is not None:
-            self.f.close()
+        fd, self.fd = self.fd, None
+        if fd is not None:
+            os.close(fd)
 
 
 def _progress(total: int, initial: int, enabled: bool, desc: str):
@@ -154,9 +174,15 @@ def run_sweep(fn: PointFn, points: list[dict], out: Path | None = None, *, jobs:
             workers = jobs if jobs > 0 else (os.cpu_count() or 1)
             with cf.ProcessPoolExecutor(max_workers=min(workers, len(todo))) as pool:
                 futs = {pool.submit(_run_one, fn, p): (k, p) for k, p in todo}
-                for fut in cf.as_completed(futs):
-                    k, p = futs[fut]
-                    finish(k, p, fut.result())
+                try:
+                    for fut in cf.as_completed(futs):
+                        k, p = futs[fut]
+                        finish(k, p, fut.result())
+                except BaseException:
+                    # stopping (the results file cannot be written, Ctrl-C): the points
+                    # not started are dropped, only those running are waited for
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    raise
     finally:
         writer.close()
         if bar is not None:
