@@ -40,7 +40,7 @@ import numpy as np
 
 from mrowa.commands.common import format_table, non_negative_int
 from mrowa.commands.experiment import parse_ints
-from mrowa.errors import InputError
+from mrowa.errors import InputError, OutputError
 from mrowa.scenario import CONTACT_RULES, LOAD_RULES
 from mrowa.tools.experiments import sweep
 
@@ -234,6 +234,9 @@ def main(argv: list[str] | None = None) -> int:
         rep = sweep.run_sweep(study_point, points(walks, windows, loads, seeds, contacts),
                               Path(args.out) if args.out else None, jobs=args.jobs,
                               progress=not args.json and sys.stderr.isatty(), desc="study")
+    except OutputError as e:             # a results line that cannot be written (a full disk)
+        print(f"{p.prog}: {e}", file=sys.stderr)
+        return 1
     except OSError as e:
         print(f"{p.prog}: error: --out: {e}", file=sys.stderr)
         return 2

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from mrowa.commands.common import format_table, non_negative_int, positive_int, positive_number
 from mrowa.commands.experiment import parse_floats, parse_ints
-from mrowa.errors import InputError
+from mrowa.errors import InputError, OutputError
 from mrowa.tools.experiments import sweep
 
 # the default course's plateau is ~126 mm above the start; this much rise means the
@@ -113,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
         rep = sweep.run_sweep(course_point, points, Path(args.out) if args.out else None,
                               jobs=args.jobs, progress=not args.json and sys.stderr.isatty(),
                               desc="course")
+    except OutputError as e:             # a results line that cannot be written (a full disk)
+        print(f"{p.prog}: {e}", file=sys.stderr)
+        return 1
     except OSError as e:                 # the results file: a directory, no permission
         print(f"{p.prog}: error: --out: {e}", file=sys.stderr)
         return 2
