@@ -15,7 +15,6 @@ import subprocess
 import sys
 import tempfile
 import tomllib
-from pathlib import Path
 from typing import Any, Callable
 
 from mrowa.errors import InputError
@@ -52,14 +51,12 @@ def subprocess_runner(argv: list[str]) -> dict:
 
 def ge_scenario_text(base: str | None, ge: dict) -> str:
     """The base scenario plus one Gilbert–Elliott fault on both directions, all CSs."""
-    text = Path(base).read_text() if base else ""
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"--scenario {base}: not valid TOML ({e})") from None
+    from mrowa.config import parse_toml, read_text
+    text = read_text(base) if base else ""
+    doc = parse_toml(text, f"scenario {base}")
     if isinstance(doc.get("bus", {}).get("faults"), list) and \
             any(f.get("kind") in ("ber", "gilbert_elliott") for f in doc["bus"]["faults"]):
-        raise InputError(f"--scenario {base}: already has a ber or gilbert_elliott fault; "
+        raise InputError(f"scenario {base}: already has a ber or gilbert_elliott fault; "
                          "the sweep sets the channel itself")
     lines = ["", "[[bus.faults]]", 'kind = "gilbert_elliott"', 'name = "experiment.ge"']
     for k in ("p_good_to_bad", "p_bad_to_good", "ber_good", "ber_bad"):
