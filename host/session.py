@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mrowa.bus.uart import DIRECTIONS, KINDS, UartFaultSpec
-from mrowa.config import Where, as_float, as_int, as_str, reject_unknown, table, timed_choice
+from mrowa.config import (MAX_SIM_S, Where, as_float, as_int, as_str, as_time_s, reject_unknown,
+                          table, timed_choice)
 from mrowa.firmware.protocol import host_messages as M
 from mrowa.host.link import HostClient
 
@@ -74,8 +75,8 @@ def _fault(t: dict[str, Any], w: Where) -> UartFaultSpec:
         raise (w / "kind").error(f"missing; one of {', '.join(KINDS)}")
     rate = as_float(t.get("rate", 0.0), w / "rate", lo=0.0, hi=1.0 if kind != "bit_error" else 0.5)
     d = as_str(t.get("direction", "both"), w / "direction", {"both", *DIRECTIONS})
-    start = as_float(t.get("start_s", 0.0), w / "start_s", lo=0.0)
-    end = as_float(t["end_s"], w / "end_s", lo=start) if "end_s" in t else float("inf")
+    start = as_time_s(t.get("start_s", 0.0), w / "start_s")
+    end = as_float(t["end_s"], w / "end_s", lo=start, hi=MAX_SIM_S) if "end_s" in t else float("inf")
     return UartFaultSpec(kind, rate, DIRECTIONS if d == "both" else (d,), start, end)
 
 

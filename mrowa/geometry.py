@@ -18,6 +18,10 @@ _LEG_KEYS = {"d1_mm", "d2_mm", "d3_mm", "q1_range_deg", "q2_range_deg", "q3_rang
              "neutral_foot_mm"}
 _PER_LEG_KEYS = {"q1_range_deg", "q2_range_deg", "q3_range_deg", "neutral_foot_mm"}
 DEFAULTS_NAME = "mrowa/data/geometry.toml"
+# bounds on every length (mm) and joint-range end (deg): the robot is a tabletop one
+# (the defaults are 30..110 mm); beyond these numbers the world's model is not a robot
+MAX_LENGTH_MM = 1000.0
+MAX_JOINT_DEG = 180.0
 
 
 @dataclass(frozen=True)
@@ -78,10 +82,11 @@ def build(raw: dict[str, Any], where: Where) -> Geometry:
     for k in _LEG_KEYS:
         if k not in leg:
             raise (where / "leg" / k).error("missing")
-    a1, a2, a3 = (as_float(body[k], where / "body" / k, lo=0.0) for k in ("a1_mm", "a2_mm", "a3_mm"))
-    d1 = as_float(leg["d1_mm"], where / "leg" / "d1_mm", lo=0.0)
-    d2 = as_float(leg["d2_mm"], where / "leg" / "d2_mm", positive=True)
-    d3 = as_float(leg["d3_mm"], where / "leg" / "d3_mm", positive=True)
+    a1, a2, a3 = (as_float(body[k], where / "body" / k, lo=0.0, hi=MAX_LENGTH_MM)
+                  for k in ("a1_mm", "a2_mm", "a3_mm"))
+    d1 = as_float(leg["d1_mm"], where / "leg" / "d1_mm", lo=0.0, hi=MAX_LENGTH_MM)
+    d2 = as_float(leg["d2_mm"], where / "leg" / "d2_mm", positive=True, hi=MAX_LENGTH_MM)
+    d3 = as_float(leg["d3_mm"], where / "leg" / "d3_mm", positive=True, hi=MAX_LENGTH_MM)
     for k in per_leg:
         if k not in {str(i) for i in LEG_IDS}:
             raise (where / "legs" / k).error("unknown leg (legs are 1..6)")
@@ -93,8 +98,11 @@ def build(raw: dict[str, Any], where: Where) -> Geometry:
         ranges = []
         for j in (1, 2, 3):
             key = f"q{j}_range_deg"
-            lo, hi = as_range(merged[key], (where / "legs" / str(i) / key) if key in over
-                              else (where / "leg" / key))
+            kw = (where / "legs" / str(i) / key) if key in over else (where / "leg" / key)
+            lo, hi = as_range(merged[key], kw)
+            if not -MAX_JOINT_DEG <= lo < hi <= MAX_JOINT_DEG:
+                raise kw.error(f"must lie within [-{MAX_JOINT_DEG:g}, {MAX_JOINT_DEG:g}] deg, "
+                               f"got {merged[key]!r}")
             ranges.append((math.radians(lo), math.radians(hi)))
         q1lo, q1hi = ranges[0]
         if not (-math.pi / 2 < q1lo and q1hi < math.pi / 2):

@@ -1,7 +1,7 @@
 """Scenarios: TOML files (stdlib tomllib) with defaults built in, validated strictly.
 
 A scenario has these top-level tables, each optional:
-  [scenario]   name, seed, duration_s
+  [scenario]   name, seed, duration_s (at most MAX_SIM_S, a day)
   [geometry]   overrides of mrowa/data/geometry.toml (body, leg, legs.N)
   [gait]       default step parameters and stage durations
   [cluster]    quantum_us, coupling, window_ms, load, contact
@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mrowa import geometry as geometry_mod
-from mrowa.config import (Where, as_bool, as_float, as_int, as_str, load_toml, reject_unknown,
-                          table, timed_choice)
+from mrowa.config import (Where, as_bool, as_float, as_int, as_str, as_time_s,
+                          load_toml, reject_unknown, table, timed_choice)
 from mrowa.firmware import gait
 from mrowa.firmware.master import walk
 
@@ -47,6 +47,12 @@ CONTACT_RULES = ("predict", "hold")
 # turn and the default course as close to the tight reference as 2 and 5 ms, and the
 # fastest (docs/cluster.md, python -m mrowa.tools.coupling_study)
 DEFAULT_WINDOW_NS = 10_000_000
+# [gait] bounds (docs/cluster.md, "Scenario files"): a stage lasts at most a minute, a
+# step's offsets are at most the master's longest step (max_step_mm's bound), a foot is
+# lifted at most this high, and then only if every leg reaches its lifted neutral foot
+MAX_STAGE_MS = 60_000.0
+MAX_OFFSET_MM = 100.0
+MAX_LIFT_MM = 200.0
 
 
 @dataclass(frozen=True)
@@ -173,8 +179,10 @@ def _bus(t: dict[str, Any], where: Where) -> BusConfig:
 def _start(t: dict[str, Any], where: Where):
     from mrowa.plant.mechanics import InitialPose
     reject_unknown(t, {"x_mm", "y_mm", "yaw_deg"}, where)
-    return InitialPose(as_float(t.get("x_mm", 0.0), where / "x_mm"),
-                       as_float(t.get("y_mm", 0.0), where / "y_mm"),
+    # the terrain bounds the position (checked with the robot's footprint in from_table);
+    # this bound only keeps the numbers sane before that check
+    return InitialPose(as_float(t.get("x_mm", 0.0), where / "x_mm", lo=-1e7, hi=1e7),
+                       as_float(t.get("y_mm", 0.0), where / "y_mm", lo=-1e7, hi=1e7),
                        as_float(t.get("yaw_deg", 0.0), where / "yaw_deg", lo=-180, hi=180))
 
 
@@ -227,24 +235,40 @@ def _commands(items: Any, where: Where) -> tuple[walk.Command, ...]:
     return tuple(out)
 
 
-def _gait(t: dict[str, Any], where: Where) -> GaitConfig:
+def _gait(t: dict[str, Any], where: Where, geom: geometry_mod.Geometry) -> GaitConfig:
     keys = {"offset_x_mm", "offset_y_mm", "alpha_z_deg", "offset_up_mm", "stroke_ms", "lift_ms"}
     reject_unknown(t, keys, where)
     d = GaitConfig()
     step = gait.StepParams(
-        as_float(t.get("offset_x_mm", d.step.offset_x_mm), where / "offset_x_mm"),
-        as_float(t.get("offset_y_mm", d.step.offset_y_mm), where / "offset_y_mm"),
+        as_float(t.get("offset_x_mm", d.step.offset_x_mm), where / "offset_x_mm",
+                 lo=-MAX_OFFSET_MM, hi=MAX_OFFSET_MM),
+        as_float(t.get("offset_y_mm", d.step.offset_y_mm), where / "offset_y_mm",
+                 lo=-MAX_OFFSET_MM, hi=MAX_OFFSET_MM),
         math.radians(as_float(t.get("alpha_z_deg", math.degrees(d.step.alpha_z_rad)),
                               where / "alpha_z_deg", lo=-45, hi=45)),
-        as_float(t.get("offset_up_mm", d.step.offset_up_mm), where / "offset_up_mm", lo=0.0),
+        as_float(t.get("offset_up_mm", d.step.offset_up_mm), where / "offset_up_mm", lo=0.0,
+                 hi=MAX_LIFT_MM),
     )
+    _check_lift(geom, step.offset_up_mm, where / "offset_up_mm")
     timing = gait.GaitTiming(
         int(round(as_float(t.get("stroke_ms", d.timing.stroke_ns / 1e6), where / "stroke_ms",
-                           positive=True) * 1e6)),
+                           positive=True, hi=MAX_STAGE_MS) * 1e6)),
         int(round(as_float(t.get("lift_ms", d.timing.lift_ns / 1e6), where / "lift_ms",
-                           positive=True) * 1e6)),
+                           positive=True, hi=MAX_STAGE_MS) * 1e6)),
     )
     return GaitConfig(step, timing)
+
+
+def _check_lift(geom: geometry_mod.Geometry, up_mm: float, where: Where) -> None:
+    """Every leg must reach its neutral foot lifted by `up_mm`: a swing goes there."""
+    from mrowa.firmware.kinematics import KinematicsError, ik
+    for leg in geom.legs:
+        x, y, z = leg.neutral_foot_mm
+        try:
+            ik(leg, (x, y, z + up_mm))
+        except KinematicsError as e:
+            raise where.error(f"leg {leg.leg} cannot lift its foot {up_mm:g} mm: "
+                              f"{e.limit}") from None
 
 
 def from_table(raw: dict[str, Any], source: str) -> Scenario:
@@ -254,11 +278,11 @@ def from_table(raw: dict[str, Any], source: str) -> Scenario:
     reject_unknown(head, {"name", "seed", "duration_s"}, where / "scenario")
     name = as_str(head.get("name", "default"), where / "scenario" / "name")
     seed = as_int(head.get("seed", 1), where / "scenario" / "seed", lo=0, hi=2**63 - 1)
-    duration = as_float(head.get("duration_s", 180.0), where / "scenario" / "duration_s",
-                        positive=True)
+    duration = as_time_s(head.get("duration_s", 180.0), where / "scenario" / "duration_s",
+                         positive=True)
     geo_over = table(raw.get("geometry", {}), where / "geometry")
     geom = geometry_mod.load(geo_over, where / "geometry")
-    g = _gait(table(raw.get("gait", {}), where / "gait"), where / "gait")
+    g = _gait(table(raw.get("gait", {}), where / "gait"), where / "gait", geom)
     master = _master(table(raw.get("master", {}), where / "master"), where / "master", g)
     cluster = _cluster(table(raw.get("cluster", {}), where / "cluster"), where / "cluster",
                        master.gait_tick_ns)
@@ -270,6 +294,9 @@ def from_table(raw: dict[str, Any], source: str) -> Scenario:
     model = model_mod.load_params(table(raw.get("model", {}), where / "model") or None,
                                   where / "model")
     start = _start(table(raw.get("start", {}), where / "start"), where / "start")
+    # the world makes the same check when it puts the robot down: made here, a robot off
+    # the terrain is an error of the file before any process starts
+    model_mod.check_start(start, geom, model, terrain, where / "start")
     host = None
     if "host" in raw:
         from mrowa.host.session import parse_host_session

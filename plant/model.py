@@ -90,20 +90,22 @@ class ModelParams:
 
 
 # section -> {key: (field name, reader)}
-def _pos(v, w):
-    return as_float(v, w, positive=True)
+# Every number has an upper bound too, generous for a tabletop robot (the defaults are
+# far inside): past them MuJoCo's model overflows or stops being a robot.
+def _pos(hi):
+    return lambda v, w: as_float(v, w, positive=True, hi=hi)
 
 
-def _nonneg(v, w):
-    return as_float(v, w, lo=0.0)
+def _nonneg(hi):
+    return lambda v, w: as_float(v, w, lo=0.0, hi=hi)
 
 
-def _pos_list(n):
+def _pos_list(n, hi=1000.0):
     def read(v, w):
         vals = as_floats(v, n, w)
         for i, x in enumerate(vals):
-            if x <= 0:
-                raise (w / i).error(f"must be > 0, got {x!r}")
+            if not 0 < x <= hi:
+                raise (w / i).error(f"must be > 0 and <= {hi:g}, got {x!r}")
         return vals
     return read
 
@@ -136,42 +138,42 @@ def _integrator(v, w):
 _SCHEMA: dict[str, dict[str, tuple[str, Any]]] = {
     "body": {
         "plate_size_mm": ("plate_size_mm", _pos_list(2)),
-        "plate_thickness_mm": ("plate_thickness_mm", _pos),
-        "plexiglass_density_kg_m3": ("plexiglass_density_kg_m3", _pos),
-        "electronics_mass_kg": ("electronics_mass_kg", _nonneg),
+        "plate_thickness_mm": ("plate_thickness_mm", _pos(100.0)),
+        "plexiglass_density_kg_m3": ("plexiglass_density_kg_m3", _pos(25_000.0)),
+        "electronics_mass_kg": ("electronics_mass_kg", _nonneg(100.0)),
     },
     "links": {
-        "coxa_mass_kg": ("coxa_mass_kg", _pos),
-        "femur_mass_kg": ("femur_mass_kg", _pos),
-        "tibia_mass_kg": ("tibia_mass_kg", _pos),
+        "coxa_mass_kg": ("coxa_mass_kg", _pos(100.0)),
+        "femur_mass_kg": ("femur_mass_kg", _pos(100.0)),
+        "tibia_mass_kg": ("tibia_mass_kg", _pos(100.0)),
         "radius_mm": ("link_radius_mm", _pos_list(3)),
     },
     "servo": {
-        "mass_kg": ("servo_mass_kg", _pos),
+        "mass_kg": ("servo_mass_kg", _pos(100.0)),
         "size_mm": ("servo_size_mm", _pos_list(3)),
     },
     "drive": {
-        "rotor_inertia_kg_m2": ("rotor_inertia_kg_m2", _nonneg),
-        "gear_ratio": ("gear_ratio", _pos),
-        "friction_nm": ("gear_friction_nm", _nonneg),
-        "damping_nm_s_rad": ("gear_damping_nm_s_rad", _nonneg),
-        "torque_limit_nm": ("torque_limit_nm", _pos),
+        "rotor_inertia_kg_m2": ("rotor_inertia_kg_m2", _nonneg(1.0)),
+        "gear_ratio": ("gear_ratio", _pos(100_000.0)),
+        "friction_nm": ("gear_friction_nm", _nonneg(1000.0)),
+        "damping_nm_s_rad": ("gear_damping_nm_s_rad", _nonneg(1000.0)),
+        "torque_limit_nm": ("torque_limit_nm", _pos(10_000.0)),
     },
     "spring": {
         "femur_share": ("spring_femur_share", _share),
-        "femur_stiffness_nm_rad": ("spring_femur_stiffness_nm_rad", _nonneg),
+        "femur_stiffness_nm_rad": ("spring_femur_stiffness_nm_rad", _nonneg(1000.0)),
     },
     "foot": {
-        "radius_mm": ("foot_radius_mm", _pos),
-        "mass_kg": ("foot_mass_kg", _pos),
-        "friction": ("foot_friction", _pos),
-        "touch_threshold_n": ("touch_threshold_n", _pos),
+        "radius_mm": ("foot_radius_mm", _pos(100.0)),
+        "mass_kg": ("foot_mass_kg", _pos(100.0)),
+        "friction": ("foot_friction", _pos(100.0)),
+        "touch_threshold_n": ("touch_threshold_n", _pos(1000.0)),
     },
     "contact": {
-        "ground_friction": ("ground_friction", _pos),
-        "body_friction": ("body_friction", _pos),
-        "timeconst_s": ("contact_timeconst_s", _pos),
-        "dampratio": ("contact_dampratio", _pos),
+        "ground_friction": ("ground_friction", _pos(100.0)),
+        "body_friction": ("body_friction", _pos(100.0)),
+        "timeconst_s": ("contact_timeconst_s", _pos(1.0)),
+        "dampratio": ("contact_dampratio", _pos(100.0)),
         "solimp": ("contact_solimp", _solimp),
         "cone": ("contact_cone", lambda v, w: as_str(v, w, {"pyramidal", "elliptic"})),
         "impratio": ("contact_impratio", lambda v, w: as_float(v, w, lo=1.0, hi=100.0)),
@@ -228,6 +230,25 @@ def load_params(override: dict[str, Any] | None = None, where: Where | None = No
 def neutral_q_rad(geometry: Geometry) -> np.ndarray:
     """(6, 3) joint angles of the neutral posture: IK of every leg's neutral foot."""
     return np.array([ik(g, g.neutral_foot_mm) for g in geometry.legs])
+
+
+def check_start(pose, geometry: Geometry, params: ModelParams, terrain, where: Where) -> None:
+    """The robot put down at `pose` (x_mm, y_mm, yaw_deg) must stand on `terrain`: its
+    plate's corners with a margin of five cells, and every neutral foot. An InputError
+    at `where` otherwise (the world checks it when it puts the robot down; a scenario
+    checks it when it is read)."""
+    from mrowa.firmware.kinematics import leg_to_robot
+    yaw = math.radians(pose.yaw_deg)
+    c, s = math.cos(yaw), math.sin(yaw)
+    feet = [leg_to_robot(g, g.neutral_foot_mm) for g in geometry.legs]
+    reach = max(params.plate_size_mm) / 2 + 5 * terrain.cell_mm
+    points = [(pose.x_mm + dx, pose.y_mm + dy) for dx in (-reach, reach) for dy in (-reach, reach)]
+    points += [(pose.x_mm + c * float(f[0]) - s * float(f[1]),
+                pose.y_mm + s * float(f[0]) + c * float(f[1])) for f in feet]
+    for x, y in points:
+        if not terrain.contains(x, y):
+            raise where.error(f"the robot at ({pose.x_mm:g}, {pose.y_mm:g}) mm does not fit "
+                              f"on the terrain (x {terrain.x_range_mm}, y {terrain.y_range_mm} mm)")
 
 
 def femur_spring_ref_rad(geometry: Geometry, params: ModelParams) -> np.ndarray:

@@ -23,6 +23,7 @@ KINDS = ("flat", "step", "ramp", "box")
 DIRECTIONS = ("+x", "-x", "+y", "-y")
 MAX_GRID_POINTS = 4_000_000      # ~16 MB of float32 elevation: more is a typo, not a plan
 MAX_HEIGHT_MM = 2000.0
+MAX_EXTENT_MM = 1e7                # 10 km: a bound on every position, so the grid arithmetic stays finite
 # The height field is cut into strips along Y, each its own MuJoCo hfield with its own
 # height range: a body geom above a strip's highest point is dismissed at once, and the
 # broadphase skips strips the robot is not over. One field spanning the ramp would make
@@ -226,7 +227,8 @@ def _feature(raw: Any, where: Where) -> Feature:
     if "direction" in raw:
         args["direction"] = as_str(raw["direction"], where / "direction", set(DIRECTIONS))
     if "start_mm" in raw:
-        args["start_mm"] = as_float(raw["start_mm"], where / "start_mm")
+        args["start_mm"] = as_float(raw["start_mm"], where / "start_mm",
+                                    lo=-MAX_EXTENT_MM, hi=MAX_EXTENT_MM)
     if kind == "ramp":
         args["slope_deg"] = as_float(raw["slope_deg"], where / "slope_deg", lo=-45.0, hi=45.0)
         args["length_mm"] = as_float(raw["length_mm"], where / "length_mm", positive=True)
@@ -236,10 +238,13 @@ def _feature(raw: Any, where: Where) -> Feature:
                 f"the ramp rises {rise:.0f} mm, more than {MAX_HEIGHT_MM:.0f} mm")
     if kind == "box":
         args["center_mm"] = as_floats(raw["center_mm"], 2, where / "center_mm")
+        for i, c in enumerate(args["center_mm"]):
+            if abs(c) > MAX_EXTENT_MM:
+                raise (where / "center_mm" / i).error(f"must be within ±{MAX_EXTENT_MM:g}, got {c!r}")
         size = as_floats(raw["size_mm"], 2, where / "size_mm")
         for i, s in enumerate(size):
-            if s <= 0:
-                raise (where / "size_mm" / i).error(f"must be > 0, got {s!r}")
+            if not 0 < s <= 2 * MAX_EXTENT_MM:
+                raise (where / "size_mm" / i).error(f"must be > 0 and <= {2 * MAX_EXTENT_MM:g}, got {s!r}")
         args["size_mm"] = size
     return Feature(**args)
 
@@ -255,6 +260,8 @@ def build(raw: Any, where: Where) -> Terrain:
     ranges = {}
     for k in ("x_range_mm", "y_range_mm"):
         lo, hi = as_range(raw[k], where / k)
+        if not -MAX_EXTENT_MM <= lo < hi <= MAX_EXTENT_MM:
+            raise (where / k).error(f"must lie within ±{MAX_EXTENT_MM:g} mm, got {raw[k]!r}")
         n = (hi - lo) / cell
         if abs(n - round(n)) > 1e-6 * max(1.0, n):
             raise (where / k).error(f"the extent {hi - lo:g} mm is not a whole number of "
@@ -262,7 +269,8 @@ def build(raw: Any, where: Where) -> Terrain:
         if not (lo <= 0.0 <= hi):
             raise (where / k).error("must contain 0: the robot starts at the origin")
         ranges[k] = (lo, hi)
-    base = as_float(raw.get("base_depth_mm", 50.0), where / "base_depth_mm", positive=True)
+    base = as_float(raw.get("base_depth_mm", 50.0), where / "base_depth_mm", positive=True,
+                    hi=MAX_HEIGHT_MM)
     feats = raw.get("features", [])
     if not isinstance(feats, list):
         raise (where / "features").error(

@@ -274,16 +274,11 @@ class World:
         mujoco.mj_resetData(m, d)
         yaw = math.radians(pose.yaw_deg)
         c, s = math.cos(yaw), math.sin(yaw)
+        model_mod.check_start(pose, self.geometry, self.params, self.terrain, where)
         feet_body_mm = np.array([leg_to_robot(g, fk(g, self.neutral_q_rad[i]))
                                  for i, g in enumerate(self.geometry.legs)])
         feet_x = pose.x_mm + c * feet_body_mm[:, 0] - s * feet_body_mm[:, 1]
         feet_y = pose.y_mm + s * feet_body_mm[:, 0] + c * feet_body_mm[:, 1]
-        reach = max(self.params.plate_size_mm) / 2 + 5 * self.terrain.cell_mm
-        for x, y in [(pose.x_mm + dx, pose.y_mm + dy) for dx in (-reach, reach) for dy in (-reach, reach)] \
-                + list(zip(feet_x, feet_y)):
-            if not self.terrain.contains(x, y):
-                raise where.error(f"the robot at ({pose.x_mm:g}, {pose.y_mm:g}) mm does not fit "
-                                  f"on the terrain (x {self.terrain.x_range_mm}, y {self.terrain.y_range_mm} mm)")
         ground = self.terrain.height_mm(feet_x, feet_y)
         body_z_mm = float(np.max(ground + self.params.foot_radius_mm - feet_body_mm[:, 2]))
         d.qpos[0:3] = (pose.x_mm * 1e-3, pose.y_mm * 1e-3, body_z_mm * 1e-3)
