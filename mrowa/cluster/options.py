@@ -33,8 +33,22 @@ class RunOptions:
         return scenario_mod.load(self.scenario_path)
 
     def validate(self) -> None:
-        """Fail before any process starts: the scenario loads, the CRC exists."""
+        """Fail before any process starts: the scenario loads, the CRC exists, every
+        override is in range (the nodes read the same options and must never meet a
+        value the launcher would have refused)."""
+        import math
+        from mrowa.config import MAX_SIM_S
         self.scenario()
+        if self.duration_s is not None and not (math.isfinite(self.duration_s)
+                                                and 0 < self.duration_s <= MAX_SIM_S):
+            raise InputError(f"argument --duration: must be > 0 and <= {MAX_SIM_S:g} s, "
+                             f"got {self.duration_s}")
+        if self.seed is not None and not 0 <= self.seed < 2**63:
+            raise InputError(f"argument --seed: must be in [0, 2^63), got {self.seed}")
+        if self.ber is not None and not (math.isfinite(self.ber) and 0.0 <= self.ber <= 0.5):
+            raise InputError(f"argument --ber: must be in [0, 0.5], got {self.ber}")
+        if self.host_port is not None and not 0 < self.host_port <= 65535:
+            raise InputError(f"run option host_port: must be a port 1..65535, got {self.host_port}")
         if self.coupling is not None:
             from mrowa.scenario import COUPLINGS
             if self.coupling not in COUPLINGS:
@@ -73,8 +87,8 @@ class RunOptions:
     @classmethod
     def read(cls, path: str | Path) -> "RunOptions":
         try:
-            text = Path(path).read_text()
-        except OSError as e:
+            text = Path(path).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
             raise InputError(f"{path}: cannot read run options: {e}") from None
         return cls.parse(text, str(path))
 

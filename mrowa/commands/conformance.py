@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mrowa.commands.common import add_json, leg_number, print_json, seed_value
+from mrowa.commands.common import add_json, leg_number, output_file, print_json, seed_value
 from mrowa.errors import CheckFailed, InputError
 
 
@@ -33,6 +33,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from mrowa.tools.conformance import report, runner
+    output_file("--junit", args.junit)             # checked first, even with --list
     if args.list:
         ids = runner.all_case_ids()
         if args.json:
@@ -46,11 +47,7 @@ def run(args) -> int:
         for n in args.case:
             if n not in known:
                 raise InputError(f"argument --case: unknown case {n!r} (see --list)")
-    junit_path = None
-    if args.junit:
-        junit_path = Path(args.junit)
-        if not junit_path.parent.is_dir():
-            raise InputError(f"argument --junit: directory {str(junit_path.parent)!r} does not exist")
+    junit_path = Path(args.junit) if args.junit else None
     if args.node is not None and not args.node.strip():
         raise InputError("argument --node: empty command")
     result = runner.run_all(args.node, leg=args.leg, seed=args.seed,

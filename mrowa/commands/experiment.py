@@ -8,10 +8,15 @@ from pathlib import Path
 
 import numpy as np
 
-from mrowa.commands.common import add_json, format_table, print_json
+from mrowa.commands.common import (add_json, format_table, output_file, print_json, seed_value,
+                                   sim_seconds)
 from mrowa.errors import CheckFailed, InputError
 from mrowa.firmware.protocol.crc import DEFAULT_NAME, lookup
 
+# bounds on what is asked for, checked before any list is expanded or any point runs
+MAX_SEEDS = 10_000                 # cluster runs are seconds each: more is a typo
+MAX_DATA_BITS = 8192               # a 1 KiB frame; the protocol's is 120 bits
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")
 DEFAULT_CRCS = "CRC-8/SMBUS,CRC-8/SAE-J1850,CRC-16/XMODEM,CRC-16/ARC,CRC-16/OPENSAFETY-B," \
                "CRC-16/EN-13757"
 
@@ -60,19 +65,29 @@ def parse_prob(v: float, arg: str, open_low: bool = False) -> float:
     return v
 
 
-def parse_ints(text: str, arg: str) -> list[int]:
-    """`1,2,5` or `1-4`."""
-    out: list[int] = []
+def parse_ints(text: str, arg: str, *, lo: int = 0, hi: int = 2**63 - 1,
+               max_count: int = MAX_SEEDS) -> list[int]:
+    """`1,2,5` or `1-4`: every value within [lo, hi], at most `max_count` of them, both
+    checked before a range is expanded."""
+    parts: list[tuple[int, int]] = []
     for part in (t.strip() for t in text.split(",")):
         a, dash, b = part.partition("-")
         try:
-            lo = int(a)
-            hi = int(b) if dash else lo
+            first = int(a)
+            last = int(b) if dash else first
         except ValueError:
             raise InputError(f"{arg}: expected integers or ranges like 1-4, got {part!r}") from None
-        if lo < 0 or hi < lo:
+        if first < 0 or last < first:
             raise InputError(f"{arg}: bad range {part!r}")
-        out.extend(range(lo, hi + 1))
+        if first < lo or last > hi:
+            raise InputError(f"{arg}: values must be within {lo}..{hi}, got {part!r}")
+        parts.append((first, last))
+    count = sum(last - first + 1 for first, last in parts)
+    if count > max_count:
+        raise InputError(f"{arg}: {count} values, more than {max_count}")
+    out: list[int] = []
+    for first, last in parts:
+        out.extend(range(first, last + 1))
     if len(set(out)) != len(out):
         raise InputError(f"{arg}: a value is listed twice")
     return out
@@ -115,7 +130,7 @@ def _add_parallel(p) -> None:
     p.add_argument("--out", metavar="JSONL",
                    help="results file, appended as points finish; a re-run skips finished points")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
+    p.add_argument("--seed", type=seed_value, default=0, help="run seed (default 0)")
 
 
 def register(sub) -> None:
@@ -130,7 +145,8 @@ def register(sub) -> None:
                                     "and the stratified estimator.")
     c.add_argument("--crc", default=DEFAULT_CRCS, help=f"CRC names (default {DEFAULT_CRCS})")
     c.add_argument("--data-bits", type=int,
-                   help="data bits per frame (default: the protocol's 120 on the wire)")
+                   help=f"data bits per frame (default: the protocol's 120 on the wire; at "
+                        f"most {MAX_DATA_BITS})")
     c.add_argument("--ber", default="1e-2,3e-3,1e-3", help="bit-error rates (default 1e-2,3e-3,1e-3)")
     _add_channel(c)
     c.add_argument("--frames", type=int, default=10_000_000,
@@ -162,7 +178,7 @@ def register(sub) -> None:
                    help="bit order bursts are counted in (default both)")
     b.add_argument("--samples", type=int, default=2_000_000,
                    help="samples per length when exhaustive is too many (default 2e6)")
-    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--seed", type=seed_value, default=0)
     add_json(b)
     b.set_defaults(func=run_bursts)
 
@@ -173,8 +189,10 @@ def register(sub) -> None:
     k.add_argument("--crc", default=f"{DEFAULT_NAME},none")
     k.add_argument("--ber", default="1e-4,1e-3,1e-2")
     _add_channel(k)
-    k.add_argument("--seeds", default="1-3", help="run seeds, e.g. 1-5 or 1,4,9 (default 1-3)")
-    k.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
+    k.add_argument("--seeds", default="1-3",
+                   help=f"run seeds, e.g. 1-5 or 1,4,9 (default 1-3; at most {MAX_SEEDS})")
+    k.add_argument("--duration", type=sim_seconds, default=20.0,
+                   help="simulated seconds per run (at most 86400, a day)")
     k.add_argument("--plot", metavar="PNG", help="write the summary plots")
     _add_parallel(k)
     add_json(k)
@@ -190,9 +208,10 @@ def run_crc(args) -> int:
     crcs = parse_crcs(args.crc)
     ge = _ge_from(args)
     bers = parse_probs(args.ber, "--ber") if ge is None else []
+    _outputs(args)
     k = montecarlo.PROTOCOL_DATA_BITS if args.data_bits is None else args.data_bits
-    if k < 1:
-        raise InputError(f"--data-bits: must be >= 1, got {k}")
+    if not 1 <= k <= MAX_DATA_BITS:
+        raise InputError(f"--data-bits: must be 1..{MAX_DATA_BITS}, got {k}")
     if not args.exact_only and k % 8:
         raise InputError(f"--data-bits: the sampled paths need whole bytes, got {k} "
                          "(use --exact-only)")
@@ -233,6 +252,14 @@ def run_crc(args) -> int:
     return 0
 
 
+def _outputs(args) -> None:
+    """--out, --plot and --scheduler checked before any point runs (nothing is created)."""
+    output_file("--out", args.out)
+    output_file("--plot", args.plot, PLOT_SUFFIXES)
+    if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://", "inproc://")):
+        raise InputError(f"--scheduler must be an address like tcp://HOST:PORT, got {args.scheduler!r}")
+
+
 def _raise_failed(rep) -> None:
     if rep.failed:
         first = rep.failed[0]
@@ -250,9 +277,10 @@ def run_bursts(args) -> int:
     crcs = [c for c in parse_crcs(args.crc) if lookup(c).width]
     if not crcs:
         raise InputError("--crc: bursts need a CRC (\"none\" detects nothing)")
-    lengths = parse_ints(args.lengths, "--lengths") if args.lengths else None
-    if lengths is not None and min(lengths) < 1:
-        raise InputError("--lengths: burst lengths start at 1")
+    # a burst is at most the frame: its data bits and the widest CRC's
+    frame_bits = DATA_BYTES * 8 + max(lookup(c).width for c in crcs)
+    lengths = (parse_ints(args.lengths, "--lengths", lo=1, hi=frame_bits, max_count=frame_bits)
+               if args.lengths else None)
     samples = _count(args.samples, "--samples", 1)
     orders = ("crc", "wire") if args.order == "both" else (args.order,)
     rows = []
@@ -286,10 +314,14 @@ def run_cluster(args) -> int:
     ge = _ge_from(args)
     bers = parse_probs(args.ber, "--ber") if ge is None else []
     seeds = parse_ints(args.seeds, "--seeds")
-    if not (math.isfinite(args.duration) and args.duration > 0):
-        raise InputError(f"--duration: must be > 0 s, got {args.duration}")
+    _outputs(args)
     if args.scenario and not Path(args.scenario).is_file():
         raise InputError(f"scenario {args.scenario}: no such file")
+    # every run reads the same scenario: it is validated here, whole, so a bad file is
+    # bad input (exit 2) said once, not a failure of every point
+    from mrowa.cluster.options import RunOptions
+    RunOptions(scenario_path=str(Path(args.scenario).resolve()) if args.scenario else None,
+               duration_s=args.duration).validate()
     if ge is not None:
         ke.ge_scenario_text(args.scenario, ge)          # fail early on a bad base file
     _count(args.jobs, "--jobs")

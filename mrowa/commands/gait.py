@@ -7,32 +7,42 @@ import math
 
 from mrowa import geometry
 from mrowa.cli import Parser
-from mrowa.commands.common import (add_json, finite_float, format_table, non_negative_int,
-                                   positive_number, print_json)
+from mrowa.commands.common import (add_json, bounded, finite_float, format_table,
+                                   non_negative_int, output_file, positive_number, print_json)
 from mrowa.errors import InputError
 from mrowa.firmware import gait, kinematics, wave_gait
+from mrowa.scenario import MAX_LIFT_MM, MAX_OFFSET_MM, MAX_STAGE_MS
 
-
-positive_ms = positive_number("ms")
+# bounds checked as the arguments are parsed (the stage targets are then checked against
+# every leg's reach): at most MAX_STEPS steps, offsets and lift as a scenario's [gait]
+MAX_STEPS = 10_000
+positive_ms = bounded(positive_number("ms"), 0.0, MAX_STAGE_MS, " ms")
+offset_mm = bounded(finite_float, -MAX_OFFSET_MM, MAX_OFFSET_MM, " mm")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--steps", type=non_negative_int, required=True,
-                   help="number of steps (one step = one stance stroke of the pushing feet)")
+    p.add_argument("--steps", type=bounded(non_negative_int, 0, MAX_STEPS), required=True,
+                   help=f"number of steps (one step = one stance stroke of the pushing feet; "
+                        f"at most {MAX_STEPS})")
     p.add_argument("--gait", choices=("tripod", "wave"), default="tripod",
                    help="tripod (the seed's, default) or wave (one leg swings at a time; "
                         "a step is then a fifth of a stance: docs/gait.md)")
-    p.add_argument("--offset-x", type=finite_float, default=0.0, metavar="MM",
+    p.add_argument("--offset-x", type=offset_mm, default=0.0, metavar="MM",
                    help="the seed's offset_x per step, mm (default 0)")
-    p.add_argument("--offset-y", type=finite_float, default=30.0, metavar="MM",
+    p.add_argument("--offset-y", type=offset_mm, default=30.0, metavar="MM",
                    help="the seed's offset_y per step, mm (default 30)")
-    p.add_argument("--turn-deg", type=finite_float, default=0.0, metavar="A",
+    p.add_argument("--turn-deg", type=bounded(finite_float, -45.0, 45.0, " deg"), default=0.0,
+                   metavar="A",
                    help="the seed's alpha_z per step, degrees (default 0)")
-    p.add_argument("--lift", type=finite_float, default=30.0, metavar="MM",
+    p.add_argument("--lift", type=bounded(finite_float, 0.0, MAX_LIFT_MM, " mm"), default=30.0,
+                   metavar="MM",
                    help="offset_up: how high a swinging foot is lifted, mm (default 30)")
-    p.add_argument("--roll-deg", type=finite_float, default=0.0, help="body roll (about OY)")
-    p.add_argument("--pitch-deg", type=finite_float, default=0.0, help="body pitch (about OX)")
-    p.add_argument("--height", type=finite_float, default=0.0, metavar="MM",
+    p.add_argument("--roll-deg", type=bounded(finite_float, -90.0, 90.0, " deg"), default=0.0,
+                   help="body roll (about OY)")
+    p.add_argument("--pitch-deg", type=bounded(finite_float, -90.0, 90.0, " deg"), default=0.0,
+                   help="body pitch (about OX)")
+    p.add_argument("--height", type=bounded(finite_float, -1000.0, 1000.0, " mm"), default=0.0,
+                   metavar="MM",
                    help="the seed's offset_z, mm (default 0)")
     p.add_argument("--stroke-ms", type=positive_ms, default=400.0,
                    help="duration of a stroke stage (default 400)")
@@ -56,6 +66,7 @@ def register(sub) -> None:
 
 
 def walk(args) -> tuple[list[gait.Stage], gait.TripodGait | wave_gait.WaveGait]:
+    output_file("--plot", args.plot, (".png",))
     g = geometry.load_file(args.geometry) if args.geometry else geometry.default()
     params = gait.StepParams(args.offset_x, args.offset_y, math.radians(args.turn_deg), args.lift)
     pose = gait.BodyPose(math.radians(args.roll_deg), math.radians(args.pitch_deg), args.height)

@@ -7,12 +7,15 @@ import argparse
 import math
 
 from mrowa import geometry
-from mrowa.commands.common import (add_json, finite_float, format_table, leg_number,
-                                   positive_int, print_json)
+from mrowa.commands.common import (add_json, bounded, finite_float, format_table, leg_number,
+                                   output_file, positive_int, print_json, seed_value)
 from mrowa.errors import InputError
 from mrowa.firmware import kinematics
 from mrowa.firmware.leg.commands import MAX_MOVE_TIME_MS, FootTarget, JointTargets
 from mrowa.firmware.leg.encoder import COUNTS_PER_RAD
+
+
+MAX_SETTLE_MS = 60_000             # a minute of simulated time recorded after the move
 
 
 def _joint(text: str) -> int:
@@ -51,17 +54,19 @@ def register(sub) -> None:
     what.add_argument("--stall", action="store_true", help="motor with its output locked")
     b.add_argument("--time", type=positive_int, default=500, metavar="MS",
                    help="move time, ms (default 500)")
-    b.add_argument("--settle", type=positive_int, default=1000, metavar="MS",
-                   help="time recorded after the move, ms (default 1000)")
+    b.add_argument("--settle", type=bounded(positive_int, 1, MAX_SETTLE_MS, " ms"), default=1000,
+                   metavar="MS", help=f"time recorded after the move, ms (default 1000, at most "
+                                      f"{MAX_SETTLE_MS})")
     b.add_argument("--leg", type=leg_number, default=1, help="leg 1..6 (default 1)")
     b.add_argument("--supply", type=_supply, metavar="V",
                    help="supply voltage (default: the board's, 7.2 V)")
-    b.add_argument("--ground", type=finite_float, metavar="Z_MM",
+    b.add_argument("--ground", type=bounded(finite_float, -1000.0, 1000.0, " mm"), metavar="Z_MM",
                    help="put the stand's ground block's top at Z_MM in O_i (default: none, "
                         "the leg moves in the air)")
-    b.add_argument("--tick-hz", type=positive_int, default=1000, metavar="HZ",
+    b.add_argument("--tick-hz", type=bounded(positive_int, 50, 20_000, " Hz"), default=1000,
+                   metavar="HZ",
                    help="servo loop (timer interrupt) rate (default 1000)")
-    b.add_argument("--seed", type=int, default=0, help="run seed (sensor noise, bounce)")
+    b.add_argument("--seed", type=seed_value, default=0, help="run seed (sensor noise, bounce)")
     b.add_argument("--plot", metavar="FILE.png", help="draw reference, position, velocity, "
                                                      "duty and current against time")
     add_json(b)
@@ -79,8 +84,7 @@ def _board_config(args):
 def run_bench(args) -> int:
     if args.time > MAX_MOVE_TIME_MS:
         raise InputError(f"argument --time: must be <= {MAX_MOVE_TIME_MS} ms, got {args.time}")
-    if args.plot and not args.plot.lower().endswith(".png"):
-        raise InputError(f"argument --plot: expected a .png file name, got {args.plot!r}")
+    output_file("--plot", args.plot, (".png",))
     if args.no_load or args.stall:
         return _motor_test(args)
     return _stand_test(args)

@@ -8,8 +8,8 @@ import os
 
 from mrowa.cluster.launcher import launch
 from mrowa.cluster.options import RunOptions
-from mrowa.commands.common import (add_json, finite_float, format_table, positive_number,
-                                   print_json, seed_value)
+from mrowa.commands.common import (add_json, finite_float, format_table, output_dir,
+                                   print_json, seed_value, sim_seconds)
 from mrowa.errors import CheckFailed, InputError
 
 
@@ -20,7 +20,7 @@ def probability(text: str) -> float:
     return v
 
 
-duration = positive_number("s")
+duration = sim_seconds                 # > 0, at most a day (mrowa.config.MAX_SIM_S)
 
 
 def register(sub) -> None:
@@ -30,7 +30,8 @@ def register(sub) -> None:
                                    "built-in default without an argument).")
     p.add_argument("scenario", nargs="?", metavar="SCENARIO.toml",
                    help="scenario file (default: the built-in scenario)")
-    p.add_argument("--duration", type=duration, metavar="S", help="simulated seconds")
+    p.add_argument("--duration", type=duration, metavar="S",
+                   help="simulated seconds (at most 86400, a day)")
     p.add_argument("--seed", type=seed_value, metavar="N", help="run seed")
     p.add_argument("--ber", type=probability, metavar="P",
                    help="i.i.d. bit errors at rate P on every chip-select, both directions")
@@ -51,15 +52,14 @@ def register(sub) -> None:
 
 
 def options(args) -> RunOptions:
+    """The run's options from the arguments, every one checked (the scenario read and
+    validated whole) before anything is created: --out's folder is made last."""
     if args.scenario is not None and not os.path.isfile(args.scenario):
         raise InputError(f"argument SCENARIO.toml: {args.scenario}: no such file")
     if args.vcd and not args.out:
         raise InputError("argument --vcd: needs --out DIR")
+    output_dir("--out", args.out)
     out = os.path.abspath(args.out) if args.out else None
-    if out is not None:
-        if os.path.exists(out) and not os.path.isdir(out):
-            raise InputError(f"argument --out: {args.out} exists and is not a folder")
-        os.makedirs(out, exist_ok=True)
     host_port = None
     if getattr(args, "dashboard", None) is not None:
         if not 0 <= args.dashboard <= 65535:
@@ -70,6 +70,8 @@ def options(args) -> RunOptions:
                       out_dir=out, vcd=args.vcd, realtime=args.realtime, host_port=host_port,
                       coupling=args.coupling)
     opts.validate()
+    if out is not None:
+        os.makedirs(out, exist_ok=True)
     return opts
 
 
