@@ -10,10 +10,15 @@ import threading
 import time
 
 
-def pump(addr: tuple[str, int], endpoint, stop: threading.Event, poll_s: float = 0.02) -> None:
+def pump(addr: tuple[str, int], endpoint, stop: threading.Event, poll_s: float = 0.02,
+         sock: socket.socket | None = None) -> None:
+    """Trade bytes between the robot's link at `addr` and `endpoint` until the link
+    closes or `stop` is set; `sock`: a connection already made to it (then used, and
+    closed at the end)."""
     if addr[0] not in ("127.0.0.1", "localhost"):
         raise ValueError("the host link connects to 127.0.0.1 only")
-    sock = socket.create_connection(addr, timeout=10)
+    if sock is None:
+        sock = socket.create_connection(addr, timeout=10)
     sock.setblocking(False)
     t0 = time.monotonic()
     try:
