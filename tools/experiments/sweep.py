@@ -45,20 +45,38 @@ def grid(**axes: Iterable[Any]) -> list[dict]:
 
 
 def read_results(path: Path) -> dict[str, dict]:
-    """The last line per key of a results file; unreadable lines (a torn write) are
-    skipped."""
+    """The last line per key of a results file. A line cut short (a crash mid-write: a
+    prefix of a record, so it starts with "{") is skipped; anything else that is not a
+    record means the file is not a results file, an InputError naming it and the line,
+    before it is appended to."""
     out: dict[str, dict] = {}
     if not path.exists():
         return out
-    with path.open() as f:
-        for line in f:
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if isinstance(rec, dict) and "key" in rec:
-                if rec.get("status") == "ok" or out.get(rec["key"], {}).get("status") != "ok":
-                    out[rec["key"]] = rec
+    try:
+        data = path.read_bytes()
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a folder, not a results file") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read: {e.strerror or e}") from None
+    for n, raw in enumerate(data.split(b"\n"), 1):
+        if not raw.strip():
+            continue
+        try:
+            line = raw.decode("ascii")         # records are written as ASCII JSON
+        except UnicodeDecodeError:
+            raise InputError(f"{path}: line {n}: not a results record (bytes that are not "
+                             f"ASCII): not a results file") from None
+        try:
+            rec = json.loads(line)
+        except (json.JSONDecodeError, RecursionError):
+            if line.lstrip().startswith("{"):
+                continue                        # a torn write: run that point again
+            raise InputError(f"{path}: line {n}: not a results record: not a results file") from None
+        if not (isinstance(rec, dict) and isinstance(rec.get("key"), str)):
+            raise InputError(f"{path}: line {n}: not a results record (no \"key\"): "
+                             "not a results file")
+        if rec.get("status") == "ok" or out.get(rec["key"], {}).get("status") != "ok":
+            out[rec["key"]] = rec
     return out
 
 

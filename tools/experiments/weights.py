@@ -150,11 +150,12 @@ def _cache_path(name: str, data_bits: int) -> Path:
 def _load_cached(name: str, data_bits: int) -> list[int] | None:
     path = _cache_path(name, data_bits)
     try:
-        A = json.loads(path.read_text())["A"]
-    except (OSError, ValueError, KeyError):
+        A = json.loads(path.read_text(encoding="utf-8"))["A"]
+    except (OSError, ValueError, KeyError, TypeError):
         return None
     # a damaged or foreign file is recomputed, not trusted
-    return A if isinstance(A, list) and sum(A) == 1 << data_bits else None
+    ok = isinstance(A, list) and all(isinstance(a, int) and not isinstance(a, bool) for a in A)
+    return A if ok and sum(A) == 1 << data_bits else None
 
 
 def _store_cached(name: str, data_bits: int, A: list[int]) -> None:
