@@ -83,8 +83,9 @@ def toml_nesting(text: str) -> int:
 
 
 def _depth_of(value: Any) -> int:
-    """How deep tables and arrays nest in a parsed value (dotted keys nest too)."""
-    deepest, stack = 0, [(value, 1)]
+    """How deep tables and arrays nest below a parsed file's top table (dotted keys
+    nest too): `a = [[1]]` is 2 deep, like toml_nesting counts it."""
+    deepest, stack = 0, [(value, 0)]
     while stack:
         v, d = stack.pop()
         if isinstance(v, dict):
@@ -103,7 +104,7 @@ def parse_toml(text: str, label: str) -> dict[str, Any]:
         raise InputError(f"{label}: arrays or tables nested more than {MAX_TOML_DEPTH} deep")
     try:
         raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
+    except ValueError as e:             # TOMLDecodeError, or an integer of over 4300 digits
         raise InputError(f"{label}: not valid TOML: {e}") from None
     except RecursionError:             # the scan above should have caught it; never a traceback
         raise InputError(f"{label}: arrays or tables nested too deep") from None
@@ -148,7 +149,10 @@ def as_float(v: Any, where: Where, *, lo: float | None = None, hi: float | None 
              positive: bool = False) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise where.error(f"expected a number, got {type(v).__name__} {v!r}")
-    f = float(v)
+    try:
+        f = float(v)
+    except OverflowError:               # a TOML integer of hundreds of digits
+        raise where.error(f"expected a finite number, got an integer of {v.bit_length()} bits") from None
     if not math.isfinite(f):
         raise where.error(f"expected a finite number, got {v!r}")
     if positive and f <= 0:

@@ -93,9 +93,13 @@ def parse_ints(text: str, arg: str, *, lo: int = 0, hi: int = 2**63 - 1,
     return out
 
 
-def _count(v: int, arg: str, lo: int = 0) -> int:
-    if v < lo:
-        raise InputError(f"{arg}: must be >= {lo}, got {v}")
+MAX_SAMPLES = 10**12               # frames or samples per point: days of work, not a typo's 10^16
+MAX_JOBS = 1024
+
+
+def _count(v: int, arg: str, lo: int = 0, hi: int = MAX_SAMPLES) -> int:
+    if not lo <= v <= hi:
+        raise InputError(f"{arg}: must be {lo}..{hi}, got {v}")
     return v
 
 
@@ -223,7 +227,7 @@ def run_crc(args) -> int:
                             strat_samples=_count(args.strat_samples, "--strat-samples"),
                             seed=args.seed, exact_only=args.exact_only,
                             slow_exact=args.slow_exact)
-    _count(args.jobs, "--jobs")
+    _count(args.jobs, "--jobs", hi=MAX_JOBS)
     rep = sweep.run_sweep(ce.crc_point, points, Path(args.out) if args.out else None,
                           jobs=1 if args.exact_only else args.jobs, scheduler=args.scheduler,
                           progress=not (args.no_progress or args.json), desc="experiment crc")
@@ -324,7 +328,7 @@ def run_cluster(args) -> int:
                duration_s=args.duration).validate()
     if ge is not None:
         ke.ge_scenario_text(args.scenario, ge)          # fail early on a bad base file
-    _count(args.jobs, "--jobs")
+    _count(args.jobs, "--jobs", hi=MAX_JOBS)
     ok, why = ke.mrowa_run_supports_sweep()
     if not ok:
         raise InputError(f"experiment cluster needs the cluster's `mrowa run` (issue 5): {why}")
