@@ -225,6 +225,7 @@ ARGUMENTS = [
     (["run", "--out", "{new}/deeper", *SHORT], "--out"),
     (["run", "--out", "{in}", *SHORT], "--out"),
     (["run", "--out", "{new}", "--dashboard", "99999", *SHORT], "--dashboard"),
+    (["run", "--out", "{new}", "--dashboard", "{busy}", *SHORT], "--dashboard"),
     (["run", "--vcd", *SHORT], "--vcd"),
     (["run", "{new}.toml", "--out", "{new}", *SHORT], "SCENARIO.toml"),
     (["run", "{out}", *SHORT], "SCENARIO.toml"),
@@ -277,8 +278,12 @@ ARGUMENTS = [
                                         for i, (a, n) in enumerate(ARGUMENTS)])
 def test_a_bad_argument(place, args, names):
     tmp, fill, check = place
-    args = [a.replace("{port}", str(free_port())) for a in args]
-    code, err = cli(fill(args, "[scenario]\n" if "{in}" in args else None), tmp)
+    with socket.socket() as busy:           # a port something listens on
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        args = [a.replace("{port}", str(free_port())).replace("{busy}", str(busy.getsockname()[1]))
+                for a in args]
+        code, err = cli(fill(args, "[scenario]\n" if "{in}" in args else None), tmp)
     assert_refused(code, err, names)
     check()
 

@@ -64,6 +64,7 @@ def options(args) -> RunOptions:
     if getattr(args, "dashboard", None) is not None:
         if not 0 <= args.dashboard <= 65535:
             raise InputError(f"argument --dashboard: must be a port 0..65535, got {args.dashboard}")
+        _check_listen(args.dashboard)
         host_port = _free_port()
     opts = RunOptions(scenario_path=os.path.abspath(args.scenario) if args.scenario else None,
                       seed=args.seed, duration_s=args.duration, ber=args.ber, crc=args.crc,
@@ -73,6 +74,21 @@ def options(args) -> RunOptions:
     if out is not None:
         os.makedirs(out, exist_ok=True)
     return opts
+
+
+def _check_listen(port: int) -> None:
+    """The dashboard's port must be free now, before --out is made (the server binds it
+    just after, with the same address reuse)."""
+    import socket
+    if port == 0:
+        return
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as e:
+            raise InputError(f"argument --dashboard: cannot listen on 127.0.0.1:{port}: "
+                             f"{e.strerror or e}") from None
 
 
 def _free_port() -> int:
