@@ -9,8 +9,8 @@ import os
 from mrowa.cluster import liveness
 from mrowa.cluster.launcher import launch
 from mrowa.cluster.options import RunOptions
-from mrowa.commands.common import (add_json, finite_float, format_table, positive_number,
-                                   print_json, seed_value)
+from mrowa.commands.common import (add_json, finite_float, format_table, output_dir,
+                                   print_json, seed_value, sim_seconds)
 from mrowa.errors import CheckFailed, InputError
 
 
@@ -21,7 +21,7 @@ def probability(text: str) -> float:
     return v
 
 
-duration = positive_number("s")
+duration = sim_seconds                 # > 0, at most a day (mrowa.config.MAX_SIM_S)
 
 
 def leg_node(text: str) -> tuple[int, str]:
@@ -38,7 +38,8 @@ def register(sub) -> None:
                                    "built-in default without an argument).")
     p.add_argument("scenario", nargs="?", metavar="SCENARIO.toml",
                    help="scenario file (default: the built-in scenario)")
-    p.add_argument("--duration", type=duration, metavar="S", help="simulated seconds")
+    p.add_argument("--duration", type=duration, metavar="S",
+                   help="simulated seconds (at most 86400, a day)")
     p.add_argument("--seed", type=seed_value, metavar="N", help="run seed")
     p.add_argument("--ber", type=probability, metavar="P",
                    help="i.i.d. bit errors at rate P on every chip-select, both directions")
@@ -71,19 +72,19 @@ def register(sub) -> None:
 
 
 def options(args) -> RunOptions:
+    """The run's options from the arguments, every one checked (the scenario read and
+    validated whole) before anything is created: --out's folder is made last."""
     if args.scenario is not None and not os.path.isfile(args.scenario):
         raise InputError(f"argument SCENARIO.toml: {args.scenario}: no such file")
     if args.vcd and not args.out:
         raise InputError("argument --vcd: needs --out DIR")
+    output_dir("--out", args.out)
     out = os.path.abspath(args.out) if args.out else None
-    if out is not None:
-        if os.path.exists(out) and not os.path.isdir(out):
-            raise InputError(f"argument --out: {args.out} exists and is not a folder")
-        os.makedirs(out, exist_ok=True)
     host_port = None
     if getattr(args, "dashboard", None) is not None:
         if not 0 <= args.dashboard <= 65535:
             raise InputError(f"argument --dashboard: must be a port 0..65535, got {args.dashboard}")
+        _check_listen(args.dashboard)
         host_port = _free_port()
     opts = RunOptions(scenario_path=os.path.abspath(args.scenario) if args.scenario else None,
                       seed=args.seed, duration_s=args.duration, ber=args.ber, crc=args.crc,
@@ -93,7 +94,24 @@ def options(args) -> RunOptions:
                       startup_deadline_s=(args.startup_deadline if args.startup_deadline is not None
                                           else liveness.DEFAULT_STARTUP_S))
     opts.validate()
+    if out is not None:
+        os.makedirs(out, exist_ok=True)
     return opts
+
+
+def _check_listen(port: int) -> None:
+    """The dashboard's port must be free now, before --out is made (the server binds it
+    just after, with the same address reuse)."""
+    import socket
+    if port == 0:
+        return
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as e:
+            raise InputError(f"argument --dashboard: cannot listen on 127.0.0.1:{port}: "
+                             f"{e.strerror or e}") from None
 
 
 def _free_port() -> int:
