@@ -10,7 +10,7 @@ from mrowa.cluster import liveness
 from mrowa.cluster.launcher import launch
 from mrowa.cluster.options import RunOptions
 from mrowa.commands.common import (add_json, finite_float, format_table, output_dir,
-                                   print_json, seed_value, sim_seconds)
+                                   positive_number, print_json, seed_value, sim_seconds)
 from mrowa.errors import CheckFailed, InputError
 
 
