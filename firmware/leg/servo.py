@@ -81,17 +81,9 @@ class LegFirmware:
         self.debounce = Debounce(cfg.debounce_ticks)
         self.torque_on = [False] * JOINTS
         self.estop = False
-        # what the last tick saw and did (status, benches, traces)
-        self.position = [signed_position(periph.encoder_read(j), self.zero[j]) for j in range(JOINTS)]
-        self.velocity = [0] * JOINTS                       # VEL_SCALE-ths of a count per tick
-        self.seek = [float(p) for p in self.position]
-        self.seek_velocity = [0.0] * JOINTS                # counts/ms
         self.atd = [scale.zero_counts] * JOINTS
         self.drive = [0] * JOINTS
-        self._history = [[p] * self.window for p in self.position]   # ring of past positions
-        self._hist_i = 0
-        self.motion = [MotionQueue(float(p)) for p in self.position]
-        self.at_limit = [False] * JOINTS
+        self.boot()
         self._last_foot = None          # (time ms, q rad) of the last foot target: P5.3.1
         self._touch_z_mm = None         # P5.3.2's floor: foot z (O_i) where the switch closed, sunk since
         self._floor_ms = 0.0            # when that floor last moved (or was last asked to)
@@ -102,6 +94,20 @@ class LegFirmware:
         self._current_limit_counts = scale.counts_away(cfg.current_limit_a)
         for j in range(JOINTS):
             pwm.release(periph, j)
+
+    def boot(self) -> None:
+        """Start-up, before the timer interrupt runs: read every encoder and hold there
+        (the seek, the velocity window and the trajectory start from the measured angle,
+        so nothing is at a limit that the joints are not at: protocol P8.4, P8.6)."""
+        self.position = [signed_position(self.periph.encoder_read(j), self.zero[j])
+                         for j in range(JOINTS)]
+        self.velocity = [0] * JOINTS                       # VEL_SCALE-ths of a count per tick
+        self.seek = [float(p) for p in self.position]
+        self.seek_velocity = [0.0] * JOINTS                # counts/ms
+        self._history = [[p] * self.window for p in self.position]   # ring of past positions
+        self._hist_i = 0
+        self.motion = [MotionQueue(float(p)) for p in self.position]
+        self.at_limit = [False] * JOINTS
 
     @property
     def timer_period_ns(self) -> int:

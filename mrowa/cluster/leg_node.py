@@ -38,6 +38,17 @@ class LegProcess:
         self._t_ns = 0
         self._quantum_ns = setup.scenario.cluster.quantum_ns
         self.joints = LegJoints.from_model(setup.scenario.model)
+        self._powered = False
+
+    def _power_on(self, q_rad, qd_rad_s, foot_contact: bool) -> None:
+        """The leg boots where the world's first ADVANCE has its joints (protocol
+        P8.6): the firmware reads its encoders there and the power-on response carries
+        those angles. Built before any ADVANCE, the board reads 0°, outside the tibia's
+        range: every leg latched JOINT_LIMIT at its first tick and answered 0° at power-on."""
+        self._powered = True
+        self.node.board.set_mechanics(q_rad, qd_rad_s, foot_contact)
+        self.node.firmware.boot()
+        self.slave._load()
 
     def on_welcome(self, quantum_ns: int, t0_ns: int) -> None:
         self._t_ns = t0_ns
@@ -47,6 +58,8 @@ class LegProcess:
         if nodelink.message_type(msg) == nodelink.ADVANCE_LEG_WINDOW:
             return self.on_window(msg)
         t_end, q, qd, contact, frames = nodelink.unpack_advance_leg_fast(msg)
+        if not self._powered:
+            self._power_on(q, qd, contact)
         verdicts = [self.slave.receive(frame, t_ns) for t_ns, frame in frames] if frames else ()
         self.slave.poll(self._t_ns)
         st = self._state
@@ -86,6 +99,8 @@ class LegProcess:
                     (k and take < frames[k - 1][0]):
                 raise nodelink.LinkError(f"ADVANCE_LEG_WINDOW: frame {k} taken at {take} ns, "
                                          f"not a tick of the window in order")
+        if not self._powered:
+            self._power_on(a.q_rad, a.qd_rad_s, a.foot_contact)
         joints = self.joints
         try:
             joints.start(t, a.q_rad, a.qd_rad_s, a.load_inertia_kg_m2, a.load_nm, a.load_rate_nm_s,
