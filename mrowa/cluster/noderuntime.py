@@ -31,8 +31,15 @@ def add_link_arguments(p) -> None:
 
 
 def options(args):
+    """The run options, checked against run.json's schema: bad ones end the node with
+    one line naming the file and key, exit code 2."""
     from mrowa.cluster.options import RunOptions
-    return RunOptions.read(args.config) if args.config else RunOptions.read_fd(args.config_fd)
+    from mrowa.errors import InputError
+    try:
+        return RunOptions.read(args.config) if args.config else RunOptions.read_fd(args.config_fd)
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 def link(args) -> socket.socket:

@@ -1,18 +1,55 @@
 """Run options: the scenario and the command-line overrides, as JSON, read by every
 process so all of them build the same run. The launcher hands them over in an anonymous
 memory file (an inherited descriptor: nothing on disk); the conformance harness writes
-run.json for the node under test."""
+run.json for the node under test. Its format is a JSON Schema, mrowa/data/run.schema.json
+(docs/node-link.md, "Run options"): checked when the options are written and when a node
+reads them."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from dataclasses import asdict, dataclass, fields
+from importlib import resources
 from pathlib import Path
 
 from mrowa import scenario as scenario_mod
 from mrowa.cluster import liveness
 from mrowa.errors import InputError
+
+SCHEMA_NAME = "data/run.schema.json"
+
+
+@functools.cache
+def _validator():
+    import jsonschema
+    schema = json.loads(resources.files("mrowa").joinpath(SCHEMA_NAME).read_text("utf-8"))
+    jsonschema.Draft202012Validator.check_schema(schema)
+    return jsonschema.Draft202012Validator(schema)
+
+
+def schema() -> dict:
+    """run.json's JSON Schema (mrowa/data/run.schema.json)."""
+    return _validator().schema
+
+
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not JSON")
+
+
+def check_against_schema(raw, where: str) -> None:
+    """InputError naming `where` and the first key that breaks the schema."""
+    import jsonschema
+    err = jsonschema.exceptions.best_match(_validator().iter_errors(raw))
+    if err is None:
+        return
+    key = "/".join(str(k) for k in err.absolute_path)
+    if err.validator == "additionalProperties":
+        extra = sorted(set(raw) - set(_validator().schema["properties"]))
+        raise InputError(f"{where}: key '{extra[0]}': unknown run option")
+    at = f"key '{key}'" if key else "run options"
+    raise InputError(f"{where}: {at}: {err.message} ({SCHEMA_NAME})")
 
 
 @dataclass(frozen=True)
@@ -57,7 +94,10 @@ class RunOptions:
                                  f"got {v:g}")
 
     def to_json(self) -> str:
-        return json.dumps(asdict(self), sort_keys=True)
+        """The options as run.json holds them, checked against the schema first."""
+        raw = asdict(self)
+        check_against_schema(raw, "run options")
+        return json.dumps(raw, sort_keys=True)
 
     def write(self, path: Path) -> None:
         path.write_text(self.to_json())
@@ -90,11 +130,12 @@ class RunOptions:
     @classmethod
     def parse(cls, text: str, path: str) -> "RunOptions":
         try:
-            raw = json.loads(text)
+            raw = json.loads(text, parse_constant=_no_constant)    # NaN, Infinity: not JSON
         except ValueError as e:
             raise InputError(f"{path}: cannot read run options: {e}") from None
         if not isinstance(raw, dict):
             raise InputError(f"{path}: run options must be a JSON object")
+        check_against_schema(raw, path)
         known = {f.name for f in fields(cls)}
         for k in raw:
             if k not in known:
