@@ -143,8 +143,10 @@ class LegFirmware:
             self.seek_velocity[j] = seek_v
             if self.overcurrent[j].sample(atd) and self.torque_on[j]:
                 self._cut(j)
-            # at a limit: there, past it, or held against it by a clamped seek
-            self.at_limit[j] = pos <= lo or pos >= hi_c or seek_p <= lo or seek_p >= hi_c
+            # at a limit (protocol P8.4): there or past it, or, driven, held against it
+            # by a seek at the limit (a free joint's seek pushes nothing)
+            self.at_limit[j] = pos <= lo or pos >= hi_c or (
+                self.torque_on[j] and (seek_p <= lo or seek_p >= hi_c))
             if not self.torque_on[j]:
                 self.drive[j] = 0
                 continue

@@ -3,13 +3,14 @@ list against the document), so the report can say which are covered and which ar
 
 SPEC_CLAUSES = (
     "P1.1", "P1.2", "P1.3", "P1.4", "P1.5",
-    "P2.1", "P2.2", "P2.3", "P2.4",
+    "P2.1", "P2.2", "P2.2.1", "P2.3", "P2.4",
     "P3.1", "P3.2", "P3.3",
-    "P4.1", "P4.2", "P4.3", "P4.4", "P4.5", "P4.6", "P4.7", "P4.8", "P4.9",
-    "P5.1", "P5.2", "P5.3", "P5.3.1", "P5.3.2", "P5.4", "P5.5", "P5.6", "P5.7", "P5.8", "P5.9",
+    "P4.1", "P4.2", "P4.3", "P4.4", "P4.5", "P4.6", "P4.7", "P4.8", "P4.9", "P4.10",
+    "P5.1", "P5.2", "P5.3", "P5.3.1", "P5.3.2", "P5.4", "P5.5", "P5.6", "P5.6.1", "P5.7", "P5.8",
+    "P5.9",
     "P5.10", "P5.11",
-    "P6.1", "P6.2", "P6.3", "P6.4", "P6.5",
-    "P7.1", "P7.2", "P7.3", "P7.4", "P7.5",
+    "P6.1", "P6.2", "P6.3", "P6.4", "P6.5", "P6.5.1", "P6.5.2",
+    "P7.1", "P7.2", "P7.3", "P7.4", "P7.5", "P7.6",
     "P8.1", "P8.2", "P8.3", "P8.4", "P8.5", "P8.6",
     "P9.1", "P9.2", "P9.3",
     "P10", "P11",
@@ -20,7 +21,6 @@ SPEC_CLAUSES = (
 NOT_A_NODE_CLAUSE = {
     "P1.1": "bus topology",
     "P1.2": "SPI mode and timing: the wire's (bus/spi.py tests)",
-    "P1.5": "the master's schedule",
     "P3.1": "CRC catalogue: tests/test_crc_catalogue.py",
     "P3.2": "the default CRC's Hamming distance: tests/test_crc_hd.py",
     "P3.3": "CRC bit order: tests/test_crc_bursts.py",

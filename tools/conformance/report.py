@@ -7,9 +7,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from mrowa.commands.common import format_table
-from mrowa.tools.conformance import leg_cases, master_cases
 from mrowa.tools.conformance.clauses import NOT_A_NODE_CLAUSE, SPEC_CLAUSES
-from mrowa.tools.conformance.runner import SuiteResult
+from mrowa.tools.conformance.runner import SuiteResult, leg_case_list, master_case_list
 
 SUITE_NAME = "mrowa-conformance"
 
@@ -20,8 +19,9 @@ def _clause_key(c: str) -> tuple:
 
 def coverage() -> tuple[list[str], list[str]]:
     """(clauses some case checks, clauses none does), in the spec's order."""
-    cited = {c.clause for c in leg_cases.CASES} | {a for c in leg_cases.CASES for a in c.also}
-    cited |= {c.clause for c in master_cases.MASTER_CASES}
+    legs = leg_case_list()
+    cited = {c.clause for c in legs} | {a for c in legs for a in c.also}
+    cited |= {c.clause for c in master_case_list()}
     covered = [c for c in SPEC_CLAUSES if c in cited]
     return covered, [c for c in SPEC_CLAUSES if c not in cited]
 

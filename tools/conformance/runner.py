@@ -10,7 +10,7 @@ from pathlib import Path
 
 from mrowa.cluster.options import RunOptions
 from mrowa.firmware.protocol.codec import Codec
-from mrowa.tools.conformance import leg_cases, master_cases
+from mrowa.tools.conformance import leg_cases, master_cases, spec_cases
 from mrowa.tools.conformance.bench import Bench
 from mrowa.tools.conformance.nodeproc import DEFAULT_COMMAND, NodeGone, NodeUnderTest
 from mrowa.tools.conformance.scoreboard import Scoreboard
@@ -18,6 +18,15 @@ from mrowa.tools.conformance.scoreboard import Scoreboard
 QUANTUM_NS = 1_000_000
 WINDOW_NS = 10_000_000          # windowed coupling: the longest window the cluster allows (half a gait tick)
 COUPLINGS = ("windowed", "tight")
+
+
+def leg_case_list() -> list:
+    """Every leg case, in running order: leg_cases.py's, then spec_cases.py's."""
+    return leg_cases.CASES + spec_cases.LEG_CASES
+
+
+def master_case_list() -> list:
+    return master_cases.MASTER_CASES + spec_cases.MASTER_CASES
 
 
 @dataclass
@@ -59,7 +68,7 @@ def run_leg(command: str = DEFAULT_COMMAND, *, leg: int = 1, seed: int = 1,
     coupling (docs/node-link.md). `node_factory(leg, config)` replaces process start-up
     (the harness's own tests use an in-process node)."""
     window = WINDOW_NS if coupling == "windowed" else None
-    cases = [c for c in leg_cases.CASES if names is None or c.name in names]
+    cases = [c for c in leg_case_list() if names is None or c.name in names]
     codec = Codec()
     results: list[CaseResult] = []
     started = 0
@@ -105,7 +114,7 @@ def run_leg(command: str = DEFAULT_COMMAND, *, leg: int = 1, seed: int = 1,
 
 def run_master(seed: int = 1, names: list[str] | None = None) -> list[CaseResult]:
     out = []
-    for c in master_cases.MASTER_CASES:
+    for c in master_case_list():
         if names is not None and c.name not in names:
             continue
         sb = Scoreboard()
@@ -128,5 +137,5 @@ def run_all(command: str | None = None, *, leg: int = 1, seed: int = 1,
 
 
 def all_case_ids() -> list[tuple[str, str]]:
-    return ([(c.name, c.clause) for c in leg_cases.CASES]
-            + [(c.name, c.clause) for c in master_cases.MASTER_CASES])
+    return ([(c.name, c.clause) for c in leg_case_list()]
+            + [(c.name, c.clause) for c in master_case_list()])
