@@ -27,7 +27,7 @@ from mrowa.firmware.protocol.slave import LegEndpoint
 from mrowa.tools.conformance.nodeproc import NodeGone, NodeUnderTest
 from mrowa.tools.conformance.stand import ClampedLeg
 
-FRAME_PERIOD_NS = 10_000_000        # P1.5: one request per leg every 10 ms
+FRAME_PERIOD_NS = 10_000_000        # twice the master's rate (P1.5: 20 ms): a leg takes either
 CLEAR_M = 0.05                      # windowed: the clamped foot's height off the bench when up
 
 
