@@ -17,7 +17,7 @@ from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.codec import LEGS, Codec, FrameError, OutOfRange, Unreachable
 
 MAX_SEQ_DELTA = 16            # P7.3: up to 15 lost frames are tolerated
-DEFAULT_WATCHDOG_MS = 50      # P8.1: five frame periods of 10 ms
+DEFAULT_WATCHDOG_MS = 50      # P8.1: at power-on and after RESET (the master sets 200 ms)
 
 # Commands still obeyed while the emergency stop is latched (P8.5).
 _ALLOWED_IN_ESTOP = (C.Nop, C.TorqueDisable, C.EmergencyStop, C.Reset, C.ClearFaults)
