@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     except OutputError as e:             # a results line that cannot be written (a full disk)
         print(f"{p.prog}: {e}", file=sys.stderr)
         return 1
-    except OSError as e:                 # the results file: a directory, no permission
+    except (OSError, InputError) as e:   # the results file: a directory, no permission, not one
         print(f"{p.prog}: error: --out: {e}", file=sys.stderr)
         return 2
     summary = summarise(rep.records)
