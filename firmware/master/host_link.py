@@ -52,8 +52,10 @@ class HostLink:
         self.inbox: list[tuple[int, M.HostCommand]] = []
         self.tx = bytearray()
         self.tx_seq = 0
-        self.last_seq: int | None = None
-        self.commands_ok = 0
+        self.last_seq: int | None = None           # any frame's, PINGs too: for retries
+        self.last_command_seq: int | None = None   # the last command's, PINGs not
+        self.commands_ok = 0                       # commands taken, PINGs not counted
+        self.heartbeats = 0                        # PINGs taken
         self.repeats = 0
         self.last_rx_ns: int | None = None
         self.drive: M.HostCommand | None = None
@@ -91,8 +93,8 @@ class HostLink:
         """attitude: the IMU's estimate (roll, pitch, yaw rad) if the master has one; its
         roll and pitch go into the odometry (H6.1)."""
         self._t_ns = t_ns
-        for _seq, cmd in self.inbox:
-            self._apply(t_ns, cmd, planner)
+        for seq, cmd in self.inbox:
+            self._apply(t_ns, seq, cmd, planner)
         self.inbox.clear()
         self._drive(t_ns, planner)
         feet = {}
@@ -116,11 +118,14 @@ class HostLink:
             self._send(M.TELEMETRY, M.pack_telemetry(self.telemetry(t_ns, state, statuses,
                                                                     planner, miso_bad or {})))
 
-    def _apply(self, t_ns: int, cmd: M.HostCommand, planner: walk.WalkPlanner) -> None:
+    def _apply(self, t_ns: int, seq: int, cmd: M.HostCommand, planner: walk.WalkPlanner) -> None:
         self.last_rx_ns = t_ns
-        self.commands_ok += 1
         if cmd.kind == M.PING:
+            self.heartbeats += 1
             return
+        # counted apart from the heartbeats, so the host sees each command it sent taken
+        self.commands_ok += 1
+        self.last_command_seq = seq
         self.log.append((t_ns, cmd.name))
         if self.estop:
             return                                 # latched until the master restarts
@@ -192,8 +197,11 @@ class HostLink:
             else:
                 legs.append(M.LegTelemetry(int(st.flags), phase, tuple(st.q_cdeg), st.crc_errors,
                                            st.rejects, miso_bad.get(leg, 0)))
+        motion = planner.active.kind if planner.active is not None else None
         flags = ((M.F_ESTOP if self.estop else 0) | (M.F_DRIVE if self.drive else 0)
-                 | (M.F_POSE_OK if self.odometry.pose_ok else 0))
-        return M.Telemetry(t_ns // 1_000_000, state, flags, self.last_seq or 0, self.commands_ok,
-                           self.rx_dropped, self.tx_dropped, self.touchdowns, (x, y, z),
+                 | (M.F_POSE_OK if self.odometry.pose_ok else 0)
+                 | (M.F_TURNING if motion == walk.TURN else 0)
+                 | (M.F_POSING if motion == walk.POSE else 0))
+        return M.Telemetry(t_ns // 1_000_000, state, flags, self.last_command_seq or 0,
+                           self.commands_ok, self.rx_dropped, self.tx_dropped, self.touchdowns, (x, y, z),
                            (roll, pitch, yaw), tuple(legs))

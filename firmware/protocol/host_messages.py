@@ -113,6 +113,7 @@ def unpack_command(kind: int, body: bytes) -> HostCommand:
 # ---- telemetry -------------------------------------------------------------------
 
 F_ESTOP, F_DRIVE, F_POSE_OK = 0x01, 0x02, 0x04
+F_TURNING, F_POSING = 0x08, 0x10      # the walk planner's motion under way: a turn, a pose
 
 _TEL_HEAD = struct.Struct(">IBBBHHHH iii iii")
 _TEL_LEG = struct.Struct(">BBhhhBBH")
@@ -133,9 +134,9 @@ class LegTelemetry:
 class Telemetry:
     t_ms: int
     state: int                    # central: 0 standing, 1 walking, 2 halted, 3 done
-    flags: int                    # F_ESTOP | F_DRIVE | F_POSE_OK
-    last_seq: int                 # seq of the last command the master took
-    commands_ok: int              # commands taken (u16, wraps)
+    flags: int                    # F_ESTOP | F_DRIVE | F_POSE_OK | F_TURNING | F_POSING
+    last_seq: int                 # seq of the last command the master took (not a PING)
+    commands_ok: int              # commands taken, PINGs not counted (u16, wraps)
     rx_dropped: int               # host frames the master dropped (u16, saturating)
     tx_dropped: int               # telemetry frames the master could not send
     touchdowns: int               # touchdown events so far (u16, wraps)
