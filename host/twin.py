@@ -34,22 +34,27 @@ class HostedRun:
 
 
 def run(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
-        progress=lambda t, total: None, interactive: bool = True, truth=None) -> HostedRun:
+        progress=lambda t, total: None, interactive: bool = True, truth=None,
+        scripted: bool = True) -> HostedRun:
     """Run the scenario with a host. `session` defaults to the far end's, the scenario's
     [host] table, or an empty session; `host` replaces the scripted host (the dashboard's
     LiveHost, a TCP bridge). The map is built from the bytes that reach the host.
     `truth(Truth)` sees the world's truth every 100 ms of virtual time (host/truth.py:
-    the dashboard's; reading it leaves the run as it is)."""
-    world, finish = loop(opts, session, host, progress, interactive, truth)
+    the dashboard's; reading it leaves the run as it is). `scripted=False`: the
+    scenario's own [[commands]] are not run, the robot stands until the host moves it
+    (`mrowa host`: the dashboard steers from the start, docs/host-link.md H9)."""
+    world, finish = loop(opts, session, host, progress, interactive, truth, scripted)
     return finish(world.run())
 
 
 def loop(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
-         progress=lambda t, total: None, interactive: bool = True, truth=None
-         ) -> tuple[WorldLoop, Callable[[dict], HostedRun]]:
+         progress=lambda t, total: None, interactive: bool = True, truth=None,
+         scripted: bool = True) -> tuple[WorldLoop, Callable[[dict], HostedRun]]:
     """The hosted run set up and not yet run, as run() takes it: the world's loop (its
     `.stats` keep the samples) and what turns the loop's result into the HostedRun."""
     unit = build(opts)
+    if not scripted:
+        unit.planner.pending.clear()
     sc = opts.scenario()
     session = session or getattr(host, "config", None) or sc.host or HostSessionConfig()
     far = host if host is not None else ScriptedHost(session)

@@ -3,7 +3,9 @@
 With no `--connect`, the robot is the in-process cluster with the host link attached
 (host/twin.py), paced to the wall clock: the dashboard's buttons go over the emulated
 UART like any host command, and the world hands the dashboard its truth (the body's
-real attitude, host/truth.py) to show beside the robot's estimate. The page's address,
+real attitude, host/truth.py) to show beside the robot's estimate. The robot starts
+idle: the scenario's terrain and start, not its [[commands]], so every button acts from
+the first press (a scripted walk would run to its end first). The page's address,
 with the session's token the server asks of every request, is printed on stdout as
 `dashboard http://127.0.0.1:PORT/?token=TOKEN`.
 """
@@ -20,7 +22,9 @@ from mrowa.errors import CheckFailed, InputError
 def register(sub) -> None:
     p = sub.add_parser("host", help="serve the host dashboard (robot, map, buttons)",
                        description="Run the robot with the host link and serve the live "
-                                   "dashboard on 127.0.0.1.")
+                                   "dashboard on 127.0.0.1. The robot stands until a button "
+                                   "moves it: the scenario's terrain and start are used, its "
+                                   "[[commands]] are not (mrowa run runs those).")
     p.add_argument("scenario", nargs="?", metavar="SCENARIO.toml", help="scenario file")
     p.add_argument("--port", type=int, default=8765, help="HTTP port on 127.0.0.1 (0: any free)")
     p.add_argument("--duration", type=duration, metavar="S",
@@ -76,12 +80,16 @@ def run(args) -> int:
         raise InputError(f"argument --port: cannot listen on 127.0.0.1:{args.port}: {e}") from None
     serve_in_thread(server)
     print(f"dashboard {server.url}", flush=True)
+    if args.connect is None and sc.commands:
+        print(f"mrowa host: the robot stands until a button moves it (the scenario's "
+              f"{len(sc.commands)} [[commands]] are not run here; mrowa run runs them)",
+              file=sys.stderr, flush=True)
     done = threading.Event()
     failed: list[str] = []
 
     def simulate():
         try:
-            twin.run(opts, host=live, interactive=True, truth=live.truth)
+            twin.run(opts, host=live, interactive=True, truth=live.truth, scripted=False)
         finally:
             live.end()
             done.set()
