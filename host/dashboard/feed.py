@@ -6,6 +6,12 @@ receive/transmit from the simulation thread, the HTTP handlers call snapshot/com
 theirs; one lock guards it all. `truth` takes the simulator's truth (host/truth.py) when
 the run can give it, from the simulation thread or the launcher's; the snapshot puts the
 sample taken when the latest telemetry was beside the robot's estimate.
+
+Every command sent is a `press`, followed until the robot's telemetry says the master
+took it (docs/host-link.md H9): the master counts the commands it takes, heartbeats
+(PINGs) apart, and names the seq of the last one (H4), and it takes them in the order
+sent, so when the count has risen by n and the last seq is a press's, that press and
+the n - 1 before it were taken and any older one still waiting was lost on the link.
 """
 
 from __future__ import annotations
@@ -23,6 +29,11 @@ from mrowa.host.truth import Truth
 DEG = 180.0 / math.pi
 TRAIL_POINTS = 1000          # the trail is thinned (every other point kept) past this
 TRUTH_KEPT = 64              # 6.4 s of truth samples at 10 Hz, to pair with the telemetry
+PRESSES_KEPT = 20
+# a command is taken at the next gait tick and told in the next telemetry (10 Hz), so
+# ~0.1 s; one not told within this is lost (the link dropped it). Well under the 256
+# frames after which a seq comes round again (a PING every 0.5 s)
+ACK_TIMEOUT_NS = 2_000_000_000
 NO_TRUTH = ("the simulator's truth does not reach this dashboard: it steers a robot run "
             "elsewhere through the robot's link (mrowa host --connect), which carries only "
             "what the robot knows")
@@ -35,6 +46,29 @@ BUTTONS = {
     "stop": M.HostCommand(M.STOP),
     "estop": M.HostCommand(M.ESTOP),
 }
+
+
+def activity(tel: M.Telemetry | None, last_taken: M.HostCommand | None) -> str:
+    """What the robot is doing, from its telemetry and the last command it took:
+    waiting (no telemetry yet), e-stop, halted (a leg's fault stopped the master),
+    walking, turning, posing, stopping (a STOP taken, the step cycle under way ending),
+    stopped (standing since a STOP) or standing."""
+    if tel is None:
+        return "waiting"
+    if tel.flags & M.F_ESTOP:
+        return "e-stop"
+    if tel.state == 2:
+        return "halted"
+    stop = last_taken is not None and last_taken.kind == M.STOP
+    if tel.state == 1:
+        if stop:
+            return "stopping"
+        return ("turning" if tel.flags & M.F_TURNING else
+                "posing" if tel.flags & M.F_POSING else "walking")
+    if tel.flags & M.F_DRIVE:       # between two chunks of a drive: the drive's motion
+        d = last_taken
+        return "turning" if d is not None and d.kind == M.DRIVE and not d.step_mm else "walking"
+    return "stopped" if stop else "standing"
 
 
 def wrap_deg(a: float) -> float:
@@ -56,6 +90,13 @@ class LiveHost:
         self.next_ping_ns = 0
         self.t_ns = 0
         self.sent: list[str] = []
+        self.presses: list[dict[str, Any]] = []    # the commands sent, as the page shows them
+        self._waiting: list[tuple[dict[str, Any], M.HostCommand]] = []   # sent, not yet told
+        self.last_taken: M.HostCommand | None = None
+        self.commands_sent = 0                     # commands sent, PINGs not counted
+        self.heartbeats = 0                        # PINGs sent
+        self._told = 0                             # the master's count in the last telemetry
+        self._estop_told = False                   # the last telemetry had the E-stop latched
         self.trail: list[tuple[float, float]] = []
         self.trail_step_mm = 2.0
         self.truth_from = truth_from
@@ -71,6 +112,31 @@ class LiveHost:
                     self.map.add_event(msg)
                 elif isinstance(msg, M.Telemetry):
                     self._extend_trail(*self.map.to_world(msg.pose_mm[0], msg.pose_mm[1]))
+                    self._acknowledge(msg)
+
+    def _acknowledge(self, tel: M.Telemetry) -> None:
+        """Mark the presses this telemetry tells taken (or lost); see the module's doc."""
+        n = (tel.commands_ok - self._told) & 0xFFFF
+        self._told = tel.commands_ok
+        latched = self._estop_told
+        self._estop_told = bool(tel.flags & M.F_ESTOP)
+        waiting = self._waiting
+        last = next((k for k in range(len(waiting) - 1, -1, -1)
+                     if waiting[k][0]["seq"] == tel.last_seq), None) if n else None
+        if last is not None:
+            first = max(0, last - n + 1)
+            for press, _cmd in waiting[:first]:
+                press["status"] = "lost"
+            for press, cmd in waiting[first:last + 1]:
+                # the master counts a command it refuses under its E-stop latch too
+                press["status"] = "refused" if latched else "taken"
+                press["taken_t_ms"] = tel.t_ms
+                latched = latched or cmd.kind == M.ESTOP
+                if press["status"] == "taken":
+                    self.last_taken = cmd
+            del waiting[:last + 1]
+        while waiting and self.t_ns - waiting[0][0]["sent_t_ns"] > ACK_TIMEOUT_NS:
+            waiting.pop(0)[0]["status"] = "lost"
 
     def _extend_trail(self, x: float, y: float) -> None:
         """The whole path, bounded: a point every trail_step_mm; past TRAIL_POINTS every
@@ -87,6 +153,7 @@ class LiveHost:
         with self.lock:
             if self.driving and t_ns >= self.next_ping_ns:
                 self.client.send(M.HostCommand(M.PING))
+                self.heartbeats += 1
                 self.next_ping_ns = t_ns + self.heartbeat_ns
             return self.client.take()
 
@@ -102,12 +169,23 @@ class LiveHost:
 
     # HTTP side ---------------------------------------------------------------------
     def command(self, name: str) -> None:
-        cmd = BUTTONS[name]
+        """A button pressed: its command sent, and followed until the robot tells of it."""
         with self.lock:
-            self.client.send(cmd)
-            self.driving = cmd.kind == M.DRIVE
-            self.next_ping_ns = self.t_ns + self.heartbeat_ns
-            self.sent.append(name)
+            self.send(BUTTONS[name], name)
+
+    def send(self, cmd: M.HostCommand, label: str) -> dict[str, Any]:
+        """Send a command (not a PING) and follow it; the caller holds the lock."""
+        self.commands_sent += 1
+        press = {"n": self.commands_sent, "button": label, "seq": self.client.tx_seq,
+                 "sent_t_ns": self.t_ns, "status": "sent", "taken_t_ms": None}
+        self.client.send(cmd)
+        self.driving = cmd.kind == M.DRIVE
+        self.next_ping_ns = self.t_ns + self.heartbeat_ns
+        self.sent.append(label)
+        self.presses.append(press)
+        del self.presses[:-PRESSES_KEPT]
+        self._waiting.append((press, cmd))
+        return press
 
     def snapshot(self) -> dict[str, Any]:
         with self.lock:
@@ -115,6 +193,9 @@ class LiveHost:
             cells = [[i, j, round(v[1], 1), v[0]] for (i, j), v in self.map.cells.items()]
             out: dict[str, Any] = {"t_ns": self.t_ns, "cell_mm": self.map.cell_mm, "cells": cells,
                                    "trail": list(self.trail), "sent": self.sent[-20:],
+                                   "presses": [dict(p) for p in self.presses],
+                                   "commands_sent": self.commands_sent, "heartbeats_sent": self.heartbeats,
+                                   "activity": activity(tel, self.last_taken),
                                    "host_rx_dropped": self.client.rx_dropped,
                                    "touchdowns": len(self.client.touchdowns),
                                    "ended": self.ended, "attitude": self._attitude(tel)}
@@ -123,12 +204,14 @@ class LiveHost:
                 out["telemetry"] = {
                     "t_ms": tel.t_ms, "state": tel.state,
                     "estop": bool(tel.flags & M.F_ESTOP), "drive": bool(tel.flags & M.F_DRIVE),
+                    "turning": bool(tel.flags & M.F_TURNING), "posing": bool(tel.flags & M.F_POSING),
+                    "last_command_seq": tel.last_seq,
                     "pose_ok": bool(tel.flags & M.F_POSE_OK),
                     "x_mm": x, "y_mm": y, "z_mm": tel.pose_mm[2],
                     "yaw_deg": tel.rpy_rad[2] * DEG + self.map.start[2],
                     "roll_deg": tel.rpy_rad[0] * DEG,
                     "pitch_deg": tel.rpy_rad[1] * DEG,
-                    "commands_ok": tel.commands_ok, "master_rx_dropped": tel.rx_dropped,
+                    "commands_taken": tel.commands_ok, "master_rx_dropped": tel.rx_dropped,
                     "legs": [{"flags": g.flags, "phase": g.phase, "q_deg": [v / 100 for v in g.q_cdeg],
                               "crc_errors": g.crc_errors, "rejects": g.rejects,
                               "miso_bad": g.miso_bad} for g in tel.legs],
