@@ -1,6 +1,8 @@
 """The dashboard's HTTP server (stdlib), bound to 127.0.0.1 only.
 
     GET  /?token=T    the page (static/index.html)
+    GET  /static/P    the page's other files under static/ (view3d.js, the vendored
+                      three.js and its licence), read once at start; no other path
     GET  /state       JSON snapshot: telemetry, map cells, trail (the page polls it)
     GET  /geometry    leg mounts and link lengths, for drawing the legs
     POST /command     body {"button": "forward" | "back" | "left" | "right" | "stop" | "estop"}
@@ -41,8 +43,29 @@ TOKEN_HEADER = "X-Mrowa-Token"
 HOSTS = ("127.0.0.1", "localhost")
 
 
+TYPES = {".js": "text/javascript; charset=utf-8", ".html": "text/html; charset=utf-8",
+         ".css": "text/css; charset=utf-8"}           # anything else is served as plain text
+
+
 def _page() -> bytes:
     return resources.files("mrowa.host.dashboard").joinpath("static/index.html").read_bytes()
+
+
+def _static_files() -> dict[str, tuple[bytes, str]]:
+    """Every file under static/, by its URL path (/static/a/b.js): its bytes and type.
+    A fixed table, so no request path ever reaches the file system."""
+    out: dict[str, tuple[bytes, str]] = {}
+
+    def walk(node, prefix: str) -> None:
+        for child in node.iterdir():
+            if child.is_dir():
+                walk(child, f"{prefix}{child.name}/")
+            elif child.is_file():
+                ext = child.name[child.name.rfind("."):] if "." in child.name else ""
+                out[f"{prefix}{child.name}"] = (child.read_bytes(),
+                                                TYPES.get(ext, "text/plain; charset=utf-8"))
+    walk(resources.files("mrowa.host.dashboard").joinpath("static"), "/static/")
+    return out
 
 
 class DashboardServer(ThreadingHTTPServer):
@@ -68,6 +91,7 @@ class DashboardServer(ThreadingHTTPServer):
 def make_server(feed, port: int = 0, geometry=None, token: str | None = None,
                 read_timeout_s: float = READ_TIMEOUT_S) -> DashboardServer:
     page = _page()
+    static = _static_files()
     geo = json.dumps(_geometry_json(geometry)).encode()
     token = token or secrets.token_urlsafe(24)
     holder: dict = {}                   # the bound port, known once the server exists
@@ -129,6 +153,8 @@ def make_server(feed, port: int = 0, geometry=None, token: str | None = None,
                 self._send(200, json.dumps(feed.snapshot()).encode(), "application/json")
             elif path == "/geometry":
                 self._send(200, geo, "application/json")
+            elif path in static:
+                self._send(200, *static[path])
             else:
                 self._send(404, b"not found\n")
 
