@@ -113,6 +113,7 @@ def test_package_carries_the_static_files(tmp_path):
     """An installed package has the page, view3d.js and the vendored three.js with its
     licence: setuptools' build_py (what a wheel is made of) copies them as package data
     of mrowa.host.dashboard (pyproject.toml)."""
+    pytest.importorskip("setuptools", reason="SETUPTOOLS IS NOT IN THIS PYTHON, so the package data was not checked")
     root = STATIC.parents[2]
     r = subprocess.run([sys.executable, "-c", "import setuptools; setuptools.setup()", "build_py",
                         "-d", str(tmp_path / "lib")], capture_output=True, text=True, cwd=root)
@@ -175,6 +176,7 @@ def classify(rgb) -> str:
     return ""
 
 
+@pytest.mark.needs_tool("chromium")      # missing: a loud skip, or a failure under CI=true
 def test_3d_view_shows_robot_on_mapped_terrain(dashboard, tmp_path):
     from PIL import Image
     from playwright import sync_api
