@@ -158,6 +158,16 @@ class Bench:
         """Clock one frame at the current boundary; the node gets it with the next step."""
         cs = self.cs if cs is None else cs
         mask = (1 << cs) if cs_mask is None else cs_mask
+        if not mosi:
+            # CS low with no clock edge: nothing crosses the wire (bus/spi.py clocks 1…
+            # bytes); the leg sees an empty frame, the master reads nothing
+            x = Transfer(len(self.monitor.transfers), self.t_ns, b"", mask, b"", None,
+                         "no bytes clocked", delivered=bool(mask >> self.cs & 1))
+            self.monitor.transfers.append(x)
+            if x.delivered:
+                self.remote.receive(b"", self.t_ns)
+                self._at_boundary.append(x)
+            return x
         r = self.wire.transfer(cs, mosi, self.t_ns, cs_mask=mask)
         try:
             st, err = self.codec.decode_response(self.leg, r.miso), ""

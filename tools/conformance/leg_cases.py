@@ -645,6 +645,11 @@ for _m in MALFORMED:
                       also=("P6.3", "P6.4", "P7.5" if _m.in_sequence else "P4.1")))
 
 
+# ---- coverage by rule: boundaries, states, P5.3.1/P5.3.2 (they register themselves) ---
+
+from mrowa.tools.conformance import rule_cases  # noqa: E402,F401
+
+
 # ---- last: leaves gains that RESET does not restore ------------------------------------
 
 @case("P5.6", "SET_GAINS kp = kd = 0 on every joint: no drive towards a target")
