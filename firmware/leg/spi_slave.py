@@ -33,8 +33,14 @@ class SpiSlave:
                 fw.command(L.JointTargets.from_deg((cmd.q1_deg, cmd.q2_deg, cmd.q3_deg), cmd.move_ms))
             elif isinstance(cmd, C.TorqueEnable):
                 fw.command(L.TorqueEnable(True))
-            elif isinstance(cmd, (C.TorqueDisable, C.Reset)):
+            elif isinstance(cmd, C.TorqueDisable):
                 fw.command(L.TorqueEnable(False))
+            elif isinstance(cmd, C.Reset):
+                fw.command(L.TorqueEnable(False))
+                # P5.9: RESET releases the emergency stop; the firmware's own latch (which
+                # only a torque-on releases) would otherwise drop a target sent before the
+                # next TORQUE_ENABLE (P5.5)
+                fw.firmware.estop = False
             elif isinstance(cmd, C.EmergencyStop):
                 fw.command(L.EmergencyStop())
             elif isinstance(cmd, (C.Hold, C.WatchdogTimeout)):

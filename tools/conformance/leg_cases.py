@@ -13,7 +13,7 @@ import json
 import random
 import struct
 from dataclasses import dataclass
-from importlib import resources
+from importlib import import_module, resources
 from typing import Callable
 
 from mrowa.bus.faults import seed_for
@@ -647,7 +647,7 @@ for _m in MALFORMED:
 
 # ---- coverage by rule: boundaries, states, P5.3.1/P5.3.2 (they register themselves) ---
 
-from mrowa.tools.conformance import rule_cases  # noqa: E402,F401
+import_module("mrowa.tools.conformance.rule_cases")
 
 
 # ---- last: leaves gains that RESET does not restore ------------------------------------

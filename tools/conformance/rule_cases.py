@@ -640,6 +640,15 @@ def _state_case(s: State):
             sb.torque_below(f"{s.name}: holding", b.monitor.last_torque(), HOLD_MAX_NM)
         else:
             sb.torque_zero(f"{s.name}: no drive", b.monitor.last_torque())
+        # 6: torque off and not stopped: a target sent now is followed once enabled (P5.5)
+        if not s.torque and not s.estop:
+            b.send(_joint_move())
+            x = b.send(C.TorqueEnable())
+            b.send(C.Nop())
+            fixed |= F.TORQUE_ENABLED
+            check("TORQUE_ENABLE after a target sent with torque off", x, R.OK,
+                  also_set=F.TORQUE_ENABLED)
+            _pushing(b, sb, f"{s.name}: the target sent with torque off followed once enabled")
     return run
 
 

@@ -14,6 +14,15 @@ MUTANTS = {
     "never_times_out": "watchdog",
     "answers_current": "pipelined",
     "half_applies_truncated": "truncated",
+    # issue 16: rules the suite probed at one value only, or not at all
+    "old_seq_as_repeated": "seq_deltas",
+    "wrong_seq_feeds_watchdog": "watchdog_fed_by",
+    "gains_all_joints": "gains_mask_bits",
+    "range_ends_refused": "joint_range_bounds",
+    "watchdog_late": "watchdog_timing",
+    "padding_unchecked_empty": "padding_bytes",
+    "no_streaming": "streaming",
+    "no_touchdown": "touchdown_floor",
 }
 
 
