@@ -89,6 +89,12 @@ def _start(b: Bench) -> None:
     b.send(C.Nop())
 
 
+def _wait(b: Bench, ms: int) -> None:
+    """Time passes with a NOP every frame period (the watchdog fed)."""
+    for _ in range(ms // 10):
+        b.send(C.Nop())
+
+
 def _expect(sb: Scoreboard, where: str, st: C.Status | None, **kw) -> None:
     sb.response(where, st, **kw)
 
@@ -656,13 +662,29 @@ for _s in STATES:
     CASES.append(Case(_s.name, _s.clause, _s.title, _state_case(_s), also=("P7.3", "P2.1", "P6.5")))
 
 
-# ---- P5.3.2 touchdown ----------------------------------------------------------------
+# ---- P5.3: a target replaces the one in progress, whichever the command family ---------
 
-def _wait(b: Bench, ms: int) -> None:
-    """Time passes with a NOP every frame period (the watchdog fed)."""
-    for _ in range(ms // 10):
+@case("P5.3", "a new target replaces the one in progress: JOINT_TARGETS, FOOT_TARGET, "
+              "JOINT_TARGETS, FOOT_TARGET, FOOT_TARGET in turn, each accepted while the "
+              "one before is moving and pushing the clamped joints its own way", also=("P5.4", "P5.3.1"))
+def case_targets_replace(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    _torque_on_holding(b)
+    back = C.FootTarget(*foot_mm(b.leg, [v - 10.0 for v in CLAMP_DEG]), MOVE_MS)
+    back2 = C.FootTarget(*foot_mm(b.leg, [v - 12.0 for v in CLAMP_DEG]), MOVE_MS)
+    for k, (cmd, sign) in enumerate(((_joint_move(), 1), (back, -1), (_joint_move(), 1),
+                                     (back, -1), (back2, -1)), 1):
+        x = b.send(cmd)
         b.send(C.Nop())
+        _expect(sb, f"target {k} ({type(cmd).__name__})", b.answer(x), result=R.OK,
+                flags_set=F.MOVING)
+        _wait(b, 50)                     # the move done: the clamp against its target
+        sb.torque_towards(f"target {k} ({type(cmd).__name__}) replaced the one before",
+                          b.monitor.last_torque(), (sign,) * 3, PUSH_MIN_NM)
+    b.send(C.Hold())
 
+
+# ---- P5.3.2 touchdown ----------------------------------------------------------------
 
 def _set_foot(b: Bench, down: bool) -> None:
     b.stand.foot_contact = down
@@ -728,6 +750,46 @@ def case_touchdown_cuts_move(b: Bench, sb: Scoreboard, seed: int) -> None:
                     b.monitor.last_torque(), HOLD_MAX_NM)
     b.send(C.Hold())
     _set_foot(b, False)
+
+
+SINK_GAINS = (4.0, 3.0)       # a P term soft enough that 5 mm and 20 mm push differently
+
+
+def _steady_torque(b: Bench, target: C.FootTarget, wait_ms: int = 80):
+    b.send(target)
+    _wait(b, wait_ms)
+    tau = b.monitor.last_torque()
+    b.send(C.Hold())
+    return tau
+
+
+@case("P5.3.2", "touchdown: standing, a target 40 mm down a second after the last sinks "
+                "the floor by 5 mm (5 mm/s over the second), no more, no less: the leg "
+                "pushes as it does towards a free target 5 mm down, not 0 or 20 mm",
+      also=("P5.3", "P5.6"))
+def case_touchdown_sink(b: Bench, sb: Scoreboard, seed: int) -> None:
+    x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
+    _start(b)
+    _torque_on_holding(b)
+    b.send(C.SetGains(*SINK_GAINS, 0b111))
+    ref = {dz: _steady_torque(b, C.FootTarget(x0, y0, z0 - dz, MOVE_MS)) for dz in (5.0, 20.0)}
+    ref[0.0] = (0.0, 0.0, 0.0)
+    _set_foot(b, True)
+    b.send(C.Hold())
+    b.send(C.FootTarget(x0, y0, z0, MOVE_MS))           # at the floor
+    _wait(b, 1000)
+    tau = _steady_torque(b, C.FootTarget(x0, y0, z0 - 40.0, 1000), 1100)
+    dist = {dz: math.dist(tau, r) for dz, r in ref.items()}
+    sb.true("a second after the last target, 40 mm down: the floor sank 5 mm",
+            dist[5.0] < dist[0.0] and dist[5.0] < dist[20.0],
+            f"expected the torques of a target 5 mm down {_fmt(ref[5.0])}, not those of 0 mm "
+            f"{_fmt(ref[0.0])} or 20 mm {_fmt(ref[20.0])}; got {_fmt(tau)}")
+    _set_foot(b, False)
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+
+
+def _fmt(tau) -> str:
+    return "(" + ", ".join(f"{t:+.3g}" for t in tau) + ") N·m"
 
 
 # ---- P5.3.1 streaming (gains: D only, so the torque on the clamp is the seek velocity) ---
