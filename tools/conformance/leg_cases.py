@@ -79,7 +79,7 @@ def _max_torque_since(b: Bench, t_ns: int) -> float:
 # ---- power-on ------------------------------------------------------------------------
 
 @case("P8.6", "power-on: first response NO_PREVIOUS, torque off, counters zero, no "
-              "latched flags, watchdog not armed before the first frame", fresh=True,
+              "latched flags, watchdog not armed before the first frame, armed by it", fresh=True,
       also=("P8.1", "P6.3"))
 def case_power_on(b: Bench, sb: Scoreboard, seed: int) -> None:
     b.idle_ns(80 * MS)                   # longer than the default timeout: must not fire
@@ -90,6 +90,10 @@ def case_power_on(b: Bench, sb: Scoreboard, seed: int) -> None:
                 flags_clear=F.TORQUE_ENABLED | F.WATCHDOG | F.ESTOP | F.RX_ERROR)
     sb.response("answer to the first frame", b.answer(x), result=R.OK,
                 flags_clear=F.TORQUE_ENABLED | F.WATCHDOG)
+    b.idle_ns(70 * MS)                   # armed by that first frame now (P8.1)
+    x = b.send(C.Nop())
+    b.send(C.Nop())
+    sb.response("70 ms of silence after the first frames", b.answer(x), flags_set=F.WATCHDOG)
 
 
 @case("P7.2", "power-on: the first frame is taken in sequence whatever its seq", fresh=True)

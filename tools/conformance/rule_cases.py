@@ -599,6 +599,11 @@ def _state_case(s: State):
     def run(b: Bench, sb: Scoreboard, seed: int) -> None:
         _start(b)
         s.prelude(b)
+        # the foot lands and lifts in every state (P5.3.2's touchdown rule runs in each)
+        b.stand.foot_contact = True
+        b.idle_ns(20 * MS)
+        b.stand.foot_contact = False
+        b.idle_ns(20 * MS)
         crc, rej = s.crc_errors, s.rejects
         fixed = F.TORQUE_ENABLED if s.torque else F(0)
         fixed |= F.ESTOP if s.estop else F(0)
@@ -719,6 +724,10 @@ def case_touchdown_floor(b: Bench, sb: Scoreboard, seed: int) -> None:
     sb.true("switch closed, target 20 mm above: joint torques",
             max(abs(t) for t in b.monitor.last_torque()) >= PUSH_MIN_NM,
             f"expected some joint to push ≥ {PUSH_MIN_NM} N·m, got {b.monitor.last_torque()}")
+    b.send(below)                                   # the floor outlives a target above it
+    _wait(b, 50)
+    sb.torque_below("switch still closed, the target below again: at the floor",
+                    b.monitor.last_torque(), HOLD_MAX_NM)
     b.send(C.Hold())
     _set_foot(b, False)
     b.send(C.Hold())
@@ -750,6 +759,17 @@ def case_touchdown_cuts_move(b: Bench, sb: Scoreboard, seed: int) -> None:
                     b.monitor.last_torque(), HOLD_MAX_NM)
     b.send(C.Hold())
     _set_foot(b, False)
+    # a move upwards is not cut when the switch closes: only a target below the touchdown
+    b.send(C.FootTarget(x0, y0, z0 + 20.0, 400))
+    _wait(b, 30)
+    b.stand.foot_contact = True
+    _wait(b, 60)
+    sb.true("moving up when the switch closes: joint torques",
+            max(abs(t) for t in b.monitor.last_torque()) >= PUSH_MIN_NM,
+            f"expected the move up to go on (some joint ≥ {PUSH_MIN_NM} N·m), got "
+            f"{b.monitor.last_torque()}")
+    b.send(C.Hold())
+    _set_foot(b, False)
 
 
 SINK_GAINS = (4.0, 3.0)       # a P term soft enough that 5 mm and 20 mm push differently
@@ -763,8 +783,8 @@ def _steady_torque(b: Bench, target: C.FootTarget, wait_ms: int = 80):
     return tau
 
 
-@case("P5.3.2", "touchdown: standing, a target 40 mm down a second after the last sinks "
-                "the floor by 5 mm (5 mm/s over the second), no more, no less: the leg "
+@case("P5.3.2", "touchdown: standing, a target 40 mm down (over 2 s) a second after the last "
+                "sinks the floor by 5 mm (5 mm/s over the second), no more, no less: the leg "
                 "pushes as it does towards a free target 5 mm down, not 0 or 20 mm",
       also=("P5.3", "P5.6"))
 def case_touchdown_sink(b: Bench, sb: Scoreboard, seed: int) -> None:
@@ -778,7 +798,7 @@ def case_touchdown_sink(b: Bench, sb: Scoreboard, seed: int) -> None:
     b.send(C.Hold())
     b.send(C.FootTarget(x0, y0, z0, MOVE_MS))           # at the floor
     _wait(b, 1000)
-    tau = _steady_torque(b, C.FootTarget(x0, y0, z0 - 40.0, 1000), 1100)
+    tau = _steady_torque(b, C.FootTarget(x0, y0, z0 - 40.0, 2000), 2100)
     dist = {dz: math.dist(tau, r) for dz, r in ref.items()}
     sb.true("a second after the last target, 40 mm down: the floor sank 5 mm",
             dist[5.0] < dist[0.0] and dist[5.0] < dist[20.0],
@@ -795,7 +815,7 @@ def _fmt(tau) -> str:
 # ---- P5.3.1 streaming (gains: D only, so the torque on the clamp is the seek velocity) ---
 
 STREAM_ROWS = [          # (ms between the two targets, the second's move_ms, a stream)
-    (10, 40, True), (45, 40, False), (30, 31, True), (30, 30, False),
+    (10, 40, True), (45, 40, False), (30, 31, True), (30, 30, False), (1, 40, True),
 ]
 STREAM_KD = 10.0
 STREAM_STEP_DEG = 2.0
@@ -833,6 +853,48 @@ def case_streaming(b: Bench, sb: Scoreboard, seed: int) -> None:
         sb.torque_below(f"{row}: 5 ms after the segment's end", b.monitor.last_torque(), HOLD_MAX_NM)
     b.send(C.SetGains(*HARNESS_GAINS, 0b111))
     b.send(C.Hold())
+
+
+# ---- P8.4: an overcurrent event latches its flag ---------------------------------------
+
+@case("P8.4", "an overcurrent event (the clamp stalled, pushing, until the firmware trips) "
+              "latches OVERCURRENT beside the other flags; it stays through HOLD and "
+              "TORQUE_ENABLE until CLEAR_FAULTS", also=("P6.5", "P5.11"))
+def case_overcurrent_latched(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    b.send(C.TorqueEnable())
+    b.frame(b.raw(0x0B))                              # RX_ERROR latched first
+    b.send(_joint_move())
+    st = None
+    for _ in range(150):                              # up to 1.5 s of stall
+        x = b.send(C.Nop())
+        st = b.answer(x)
+        if st is not None and F.OVERCURRENT in st.flags:
+            break
+    _expect(sb, "pushing the clamp", st, flags_set=F.OVERCURRENT | F.RX_ERROR | F.TORQUE_ENABLED)
+    b.send(C.Hold())
+    x = b.send(C.TorqueEnable())
+    b.send(C.Nop())
+    _expect(sb, "after HOLD and TORQUE_ENABLE", b.answer(x), result=R.OK,
+            flags_set=F.OVERCURRENT | F.RX_ERROR | F.TORQUE_ENABLED)
+    x = b.send(C.ClearFaults())
+    _expect(sb, "answer to CLEAR_FAULTS", b.answer(x), result=R.OK,
+            flags_clear=F.OVERCURRENT | F.RX_ERROR, flags_set=F.TORQUE_ENABLED)
+
+
+# ---- P5.5 with a target a fraction of a degree away ------------------------------------
+
+@case("P5.5", "a target 0.14° away sent with torque off is followed once enabled (kp "
+              "127.99: a two-count error pushes)", also=("P5.6",))
+def case_target_while_disabled_near(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    b.send(C.SetGains(127.99, 0.0, 0b111))
+    b.send(C.JointTargets(*[v + 0.14 for v in CLAMP_DEG], MOVE_MS))
+    b.send(C.TorqueEnable())
+    _wait(b, 60)
+    _pushing(b, sb, "0.14° target followed once enabled")
+    b.send(C.Hold())
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
 
 
 # ---- SET_GAINS: each mask bit alone, the gains' bounds (RESET does not restore gains) ----
