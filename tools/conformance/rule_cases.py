@@ -437,23 +437,30 @@ def _quantum_torque(b: Bench, start_ns: int):
     return None
 
 
-@case("P8.2", "the watchdog fires T ms after the last good frame's tick, not before (T = "
-              "3, 20 and the default 50 ms): pushing as hard in the quantum from T − 1 ms as "
-              "two before, holding in the one from T + 2 ms", also=("P8.1", "P5.8"))
+WATCHDOG_GAINS = (8.0, 3.0)    # a push gentle enough to stall for a second without tripping
+WATCHDOG_PUSH_DEG = 1.0
+
+
+@case("P8.2", "the watchdog fires T ms after the last good frame (T = 3, 20, the default "
+              "50 and 1000 ms): the leg pushing a target 1° away (kp 8) pushes as hard in "
+              "the quantum from T − 1 ms as two before, and holds in the one from T + 1 ms",
+      also=("P8.1", "P5.8"))
 def case_watchdog_timing(b: Bench, sb: Scoreboard, seed: int) -> None:
-    for timeout in (3, 20, 50):
+    for timeout in (3, 20, 50, 1000):
         _start(b)
         b.send(C.TorqueEnable())
+        b.send(C.SetGains(*WATCHDOG_GAINS, 0b111))
         if timeout != 50:
             b.send(C.SetWatchdog(timeout))
-        b.frame(b.request(_joint_move(200)), period_ns=QUICK_NS)
-        for _ in range(40):                      # fed every quantum while the push builds
+        b.frame(b.request(C.JointTargets(*[v + WATCHDOG_PUSH_DEG for v in CLAMP_DEG], 20)),
+                period_ns=QUICK_NS)
+        for _ in range(40):                      # fed every quantum while the push settles
             _quick(b, b.request(C.Nop()))
         x = b.transfer(b.request(C.Nop()))
         b.idle_ns((timeout + 3) * MS - b.quantum_ns)
         early = _quantum_torque(b, x.t_ns + (timeout - 3) * MS)
         before = _quantum_torque(b, x.t_ns + (timeout - 1) * MS)
-        after = _quantum_torque(b, x.t_ns + (timeout + 2) * MS)
+        after = _quantum_torque(b, x.t_ns + (timeout + 1) * MS)
         if early is None or before is None or after is None:
             sb.fail(f"watchdog {timeout} ms: no torque reported for the quanta around the timeout")
             continue
@@ -463,8 +470,9 @@ def case_watchdog_timing(b: Bench, sb: Scoreboard, seed: int) -> None:
             sb.true(f"watchdog {timeout} ms: torque q{j + 1} {timeout - 1} ms after the last "
                     f"frame (not yet timed out)", before[j] >= 0.5 * early[j],
                     f"expected ≥ half of {early[j]:.3g} N·m, got {before[j]:.3g}")
-        sb.torque_below(f"watchdog {timeout} ms: {timeout + 2} ms after the last frame (holding)",
+        sb.torque_below(f"watchdog {timeout} ms: {timeout + 1} ms after the last frame (holding)",
                         after, HOLD_MAX_NM)
+    _start(b)
 
 
 @dataclass(frozen=True)
@@ -588,8 +596,10 @@ STATES = [
           "the count kept", _after_reject_cleared, True, rejects=1),
     State("after_watchdog_trip", "P8.2", "after a watchdog timeout (holding, torque on)",
           _after_watchdog, True),
-    State("after_estop", "P8.5", "while the emergency stop is latched",
-          lambda b: (_torque_on_holding(b), b.send(C.EmergencyStop())), False, estop=True),
+    State("after_estop", "P8.5", "while the emergency stop is latched (a reject before it: "
+          "RX_ERROR stays latched beside ESTOP)",
+          lambda b: (_torque_on_holding(b), b.frame(b.raw(0x0B)), b.send(C.EmergencyStop())),
+          False, estop=True, rejects=1, rx_error=True),
     State("after_estop_reset", "P5.9", "after EMERGENCY_STOP then RESET: released, torque off",
           lambda b: (_torque_on_holding(b), b.send(C.EmergencyStop()), b.send(C.Reset())), False),
 ]
@@ -716,7 +726,7 @@ def case_touchdown_floor(b: Bench, sb: Scoreboard, seed: int) -> None:
         x = b.send(below)
         _wait(b, 50)
         _expect(sb, f"switch closed: target {k} 20 mm below the floor", b.answer(x), result=R.OK,
-                flags_set=F.FOOT_CONTACT)
+                flags_set=F.FOOT_CONTACT | F.TORQUE_ENABLED)
         sb.torque_below(f"switch closed: target {k} taken at the floor", b.monitor.last_torque(),
                         HOLD_MAX_NM)
     b.send(C.FootTarget(x0, y0, z0 + 20.0, MOVE_MS))
