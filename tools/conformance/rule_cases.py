@@ -751,7 +751,8 @@ def case_touchdown_floor(b: Bench, sb: Scoreboard, seed: int) -> None:
 
 
 @case("P5.3.2", "touchdown: the switch closing while the foot target being followed lies "
-                "below cuts the move short (at the touchdown height within 30 ms)",
+                "below cuts the move short (at the touchdown height within 30 ms); a move "
+                "up, or a JOINT_TARGETS move, goes on",
       also=("P5.3",))
 def case_touchdown_cuts_move(b: Bench, sb: Scoreboard, seed: int) -> None:
     x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
@@ -780,6 +781,14 @@ def case_touchdown_cuts_move(b: Bench, sb: Scoreboard, seed: int) -> None:
             f"{b.monitor.last_torque()}")
     b.send(C.Hold())
     _set_foot(b, False)
+    # nor is a joint move: the rule is the foot target's
+    b.send(_joint_move(400))
+    _wait(b, 30)
+    b.stand.foot_contact = True
+    _wait(b, 60)
+    _pushing(b, sb, "a JOINT_TARGETS move when the switch closes: goes on")
+    b.send(C.Hold())
+    _set_foot(b, False)
 
 
 SINK_GAINS = (4.0, 3.0)       # a P term soft enough that 5 mm and 20 mm push differently
@@ -795,14 +804,14 @@ def _steady_torque(b: Bench, target: C.FootTarget, wait_ms: int = 80):
 
 @case("P5.3.2", "touchdown: standing, a target 40 mm down (over 2 s) a second after the last "
                 "sinks the floor by 5 mm (5 mm/s over the second), no more, no less: the leg "
-                "pushes as it does towards a free target 5 mm down, not 0 or 20 mm",
+                "pushes as it does towards a free target 5 mm down, not 0, 10 or 20 mm",
       also=("P5.3", "P5.6"))
 def case_touchdown_sink(b: Bench, sb: Scoreboard, seed: int) -> None:
     x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
     _start(b)
     _torque_on_holding(b)
     b.send(C.SetGains(*SINK_GAINS, 0b111))
-    ref = {dz: _steady_torque(b, C.FootTarget(x0, y0, z0 - dz, MOVE_MS)) for dz in (5.0, 20.0)}
+    ref = {dz: _steady_torque(b, C.FootTarget(x0, y0, z0 - dz, MOVE_MS)) for dz in (5.0, 10.0, 20.0)}
     ref[0.0] = (0.0, 0.0, 0.0)
     _set_foot(b, True)
     b.send(C.Hold())
@@ -811,15 +820,30 @@ def case_touchdown_sink(b: Bench, sb: Scoreboard, seed: int) -> None:
     tau = _steady_torque(b, C.FootTarget(x0, y0, z0 - 40.0, 2000), 2100)
     dist = {dz: math.dist(tau, r) for dz, r in ref.items()}
     sb.true("a second after the last target, 40 mm down: the floor sank 5 mm",
-            dist[5.0] < dist[0.0] and dist[5.0] < dist[20.0],
+            min(dist, key=dist.get) == 5.0,
             f"expected the torques of a target 5 mm down {_fmt(ref[5.0])}, not those of 0 mm "
-            f"{_fmt(ref[0.0])} or 20 mm {_fmt(ref[20.0])}; got {_fmt(tau)}")
+            f"{_fmt(ref[0.0])}, 10 mm {_fmt(ref[10.0])} or 20 mm {_fmt(ref[20.0])}; got {_fmt(tau)}")
     _set_foot(b, False)
     b.send(C.SetGains(*HARNESS_GAINS, 0b111))
 
 
 def _fmt(tau) -> str:
     return "(" + ", ".join(f"{t:+.3g}" for t in tau) + ") N·m"
+
+
+@case("P5.3.2", "touchdown from power-on: the foot already down, the first FOOT_TARGET, "
+                "20 mm below, is taken at the floor", fresh=True, also=("P8.6",))
+def case_touchdown_first_target(b: Bench, sb: Scoreboard, seed: int) -> None:
+    x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
+    b.stand.foot_contact = True
+    b.idle_ns(20 * MS)
+    b.send(C.TorqueEnable())
+    x = b.send(C.FootTarget(x0, y0, z0 - 20.0, MOVE_MS))
+    _wait(b, 60)
+    _expect(sb, "the first FOOT_TARGET", b.answer(x), result=R.OK, flags_set=F.FOOT_CONTACT)
+    sb.torque_below("taken at the floor", b.monitor.last_torque(), HOLD_MAX_NM)
+    b.send(C.Hold())
+    _set_foot(b, False)
 
 
 # ---- P5.3.1 streaming (gains: D only, so the torque on the clamp is the seek velocity) ---
@@ -894,12 +918,12 @@ def case_overcurrent_latched(b: Bench, sb: Scoreboard, seed: int) -> None:
 
 # ---- P5.5 with a target a fraction of a degree away ------------------------------------
 
-@case("P5.5", "a target 0.14° away sent with torque off is followed once enabled (kp "
-              "127.99: a two-count error pushes)", also=("P5.6",))
+@case("P5.5", "a target 0.14° away, move_ms 1, sent with torque off is followed once "
+              "enabled (kp 127.99: a two-count error pushes)", also=("P5.6",))
 def case_target_while_disabled_near(b: Bench, sb: Scoreboard, seed: int) -> None:
     _start(b)
     b.send(C.SetGains(127.99, 0.0, 0b111))
-    b.send(C.JointTargets(*[v + 0.14 for v in CLAMP_DEG], MOVE_MS))
+    b.send(C.JointTargets(*[v + 0.14 for v in CLAMP_DEG], 1))
     b.send(C.TorqueEnable())
     _wait(b, 60)
     _pushing(b, sb, "0.14° target followed once enabled")
