@@ -10,6 +10,8 @@ Scenario table (docs/host-link.md H7):
     at_s = 0.5
     walk_mm = 600                 # or turn_deg, drive = {step_mm, direction_deg, turn_deg},
                                   # pose = {roll_deg, pitch_deg, height_mm}, stop, estop
+    goal_mm = [0.0, 800.0]        # walk there, planning round what the feet find
+                                  # (host/navigator.py; docs/host-link.md H10)
     [[host.faults]]               # UART faults (bus/uart.py)
     kind = "byte_error"           # byte_error | bit_error | drop
     rate = 0.01
@@ -24,10 +26,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mrowa.bus.uart import DIRECTIONS, KINDS, UartFaultSpec
-from mrowa.config import (MAX_SIM_S, Where, as_float, as_int, as_str, as_time_s, reject_unknown,
-                          table, timed_choice)
+from mrowa.config import (MAX_SIM_S, Where, as_float, as_floats, as_int, as_str, as_time_s,
+                          reject_unknown, table, timed_choice)
 from mrowa.firmware.protocol import host_messages as M
 from mrowa.host.link import HostClient
+
+MAX_EXTENT_MM = 1e7            # a goal within the terrain's bound on positions (10 km)
 
 
 @dataclass(frozen=True)
@@ -36,6 +40,7 @@ class HostSessionConfig:
     heartbeat_ns: int = 500_000_000
     commands: tuple[tuple[int, M.HostCommand], ...] = ()
     faults: tuple[UartFaultSpec, ...] = ()
+    goal_mm: tuple[float, float] | None = None     # go there (host/navigator.py)
 
 
 _KINDS = ("walk_mm", "turn_deg", "drive", "pose", "stop", "estop")
@@ -83,7 +88,7 @@ def _fault(t: dict[str, Any], w: Where) -> UartFaultSpec:
 def parse_host_session(raw: Any, where: Where) -> HostSessionConfig:
     """The scenario's [host] table -> HostSessionConfig; InputError naming the key."""
     t = table(raw, where)
-    reject_unknown(t, {"baud", "heartbeat_ms", "commands", "faults"}, where)
+    reject_unknown(t, {"baud", "heartbeat_ms", "commands", "faults", "goal_mm"}, where)
     baud = as_int(t.get("baud", 115_200), where / "baud", lo=1200, hi=3_000_000)
     hb = as_int(t.get("heartbeat_ms", 500), where / "heartbeat_ms", lo=10, hi=10_000)
     for key in ("commands", "faults"):
@@ -93,7 +98,12 @@ def parse_host_session(raw: Any, where: Where) -> HostSessionConfig:
                          for i, c in enumerate(t.get("commands", []))), key=lambda c: c[0]))
     faults = tuple(_fault(table(f, where / "faults" / i), where / "faults" / i)
                    for i, f in enumerate(t.get("faults", [])))
-    return HostSessionConfig(baud, hb * 1_000_000, cmds, faults)
+    goal = None
+    if "goal_mm" in t:
+        goal = as_floats(t["goal_mm"], 2, where / "goal_mm")
+        for k, v in enumerate(goal):
+            as_float(v, where / "goal_mm" / k, lo=-MAX_EXTENT_MM, hi=MAX_EXTENT_MM)
+    return HostSessionConfig(baud, hb * 1_000_000, cmds, faults, goal)
 
 
 @dataclass
@@ -104,12 +114,24 @@ class ScriptedHost:
     config: HostSessionConfig
     client: HostClient = field(default_factory=HostClient)
     on_message: Any = None               # optional callback(msg), e.g. the mapper
+    navigator: Any = None                # host/navigator.py, for the session's goal_mm
     _next: int = 0
     _driving: bool = False
     _next_ping_ns: int = 0
 
+    @classmethod
+    def for_scenario(cls, config: HostSessionConfig, sc, **kw) -> "ScriptedHost":
+        """The session's host for a scenario's robot: with a navigator if it has a goal."""
+        nav = None
+        if config.goal_mm is not None:
+            from mrowa.host.navigator import for_scenario
+            nav = for_scenario(sc, config.goal_mm)
+        return cls(config, navigator=nav, **kw)
+
     def receive(self, t_ns: int, data: bytes) -> None:
         for msg in self.client.feed(data):
+            if self.navigator is not None:
+                self.navigator.on_message(msg)
             if self.on_message is not None:
                 self.on_message(msg)
 
@@ -124,4 +146,6 @@ class ScriptedHost:
         if self._driving and t_ns >= self._next_ping_ns:
             self.client.send(M.HostCommand(M.PING))
             self._next_ping_ns = t_ns + self.config.heartbeat_ns
+        if self.navigator is not None:
+            self.navigator.transmit(t_ns, self.client)
         return self.client.take()

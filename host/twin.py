@@ -52,7 +52,7 @@ def loop(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
     unit = build(opts)
     sc = opts.scenario()
     session = session or getattr(host, "config", None) or sc.host or HostSessionConfig()
-    far = host if host is not None else ScriptedHost(session)
+    far = host if host is not None else ScriptedHost.for_scenario(session, sc)
     p = sc.initial_pose
     world_host = WorldHost(far, session, opts.seed_or, sc.terrain, sc.model.foot_radius_mm,
                            (p.x_mm, p.y_mm, p.yaw_deg))

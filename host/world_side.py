@@ -63,7 +63,7 @@ class WorldHost:
                 from mrowa.host.tcp_bridge import TcpBridge
                 far = TcpBridge(opts.host_port)
             else:
-                far = ScriptedHost(session)
+                far = ScriptedHost.for_scenario(session, sc)
         p = sc.initial_pose
         return cls(far, session, seed, sc.terrain, sc.model.foot_radius_mm,
                    (p.x_mm, p.y_mm, p.yaw_deg))
@@ -88,6 +88,9 @@ class WorldHost:
             "master_rx_dropped": c.telemetry.rx_dropped if c.telemetry else None,
             "uart": self.wire.counters(),
         }
+        nav = getattr(self.far, "navigator", None)
+        if nav is not None:                 # the session's goal_mm (host/navigator.py)
+            s["navigation"] = nav.snapshot()
         if hasattr(self.far, "close"):
             self.far.close()
         if out_dir:
