@@ -16,8 +16,10 @@ from collections import deque
 from typing import Any
 
 from mrowa.firmware.protocol import host_messages as M
+from mrowa.host import planner
 from mrowa.host.link import HostClient
 from mrowa.host.mapper import HeightMap
+from mrowa.host.navigator import NavSettings, Navigator
 from mrowa.host.truth import Truth
 
 DEG = 180.0 / math.pi
@@ -47,7 +49,8 @@ class LiveHost:
     when this dashboard cannot have it."""
 
     def __init__(self, hmap: HeightMap, heartbeat_ns: int = 500_000_000,
-                 truth_from: str | None = None):
+                 truth_from: str | None = None, limits: planner.RobotLimits | None = None,
+                 nav_settings: NavSettings = NavSettings()):
         self.client = HostClient()
         self.map = hmap
         self.lock = threading.Lock()
@@ -61,6 +64,10 @@ class LiveHost:
         self.truth_from = truth_from
         self.truths: deque[Truth] = deque(maxlen=TRUTH_KEPT)
         self.ended = False
+        # going to a goal clicked on the map (host/navigator.py): the robot's limits
+        self.limits = limits or planner.RobotLimits()
+        self.nav_settings = nav_settings
+        self.nav: Navigator | None = None
 
     # UART endpoint (simulation thread) ---------------------------------------------
     def receive(self, t_ns: int, data: bytes) -> None:
@@ -71,6 +78,8 @@ class LiveHost:
                     self.map.add_event(msg)
                 elif isinstance(msg, M.Telemetry):
                     self._extend_trail(*self.map.to_world(msg.pose_mm[0], msg.pose_mm[1]))
+                if self.nav is not None:
+                    self.nav.on_message(msg)
 
     def _extend_trail(self, x: float, y: float) -> None:
         """The whole path, bounded: a point every trail_step_mm; past TRAIL_POINTS every
@@ -88,6 +97,8 @@ class LiveHost:
             if self.driving and t_ns >= self.next_ping_ns:
                 self.client.send(M.HostCommand(M.PING))
                 self.next_ping_ns = t_ns + self.heartbeat_ns
+            if self.nav is not None:
+                self.nav.transmit(t_ns, self.client)
             return self.client.take()
 
     # the simulator's truth (simulation or launcher thread) -------------------------
@@ -104,10 +115,26 @@ class LiveHost:
     def command(self, name: str) -> None:
         cmd = BUTTONS[name]
         with self.lock:
+            if self.nav is not None:
+                self.nav.cancel()               # a button takes control back
             self.client.send(cmd)
             self.driving = cmd.kind == M.DRIVE
             self.next_ping_ns = self.t_ns + self.heartbeat_ns
             self.sent.append(name)
+
+    def goal(self, x_mm: float, y_mm: float) -> None:
+        """Go to (x, y), world frame (a click on the map): a drive in force is stopped
+        first, then the navigator plans and walks, from the telemetry that follows."""
+        with self.lock:
+            if self.nav is not None:
+                self.nav.cancel()
+            if self.driving:
+                self.client.send(M.HostCommand(M.STOP))
+                self.driving = False
+            self.nav = Navigator((x_mm, y_mm), self.map.start, self.limits, self.nav_settings,
+                                 hmap=self.map, cell_mm=self.map.cell_mm,
+                                 foot_radius_mm=self.map.foot_radius_mm)
+            self.sent.append(f"goal {x_mm:.0f} {y_mm:.0f}")
 
     def snapshot(self) -> dict[str, Any]:
         with self.lock:
@@ -117,7 +144,8 @@ class LiveHost:
                                    "trail": list(self.trail), "sent": self.sent[-20:],
                                    "host_rx_dropped": self.client.rx_dropped,
                                    "touchdowns": len(self.client.touchdowns),
-                                   "ended": self.ended, "attitude": self._attitude(tel)}
+                                   "ended": self.ended, "attitude": self._attitude(tel),
+                                   "plan": None if self.nav is None else self.nav.snapshot()}
             if tel is not None:
                 x, y = self.map.to_world(tel.pose_mm[0], tel.pose_mm[1])
                 out["telemetry"] = {

@@ -4,6 +4,7 @@
     GET  /state       JSON snapshot: telemetry, map cells, trail (the page polls it)
     GET  /geometry    leg mounts and link lengths, for drawing the legs
     POST /command     body {"button": "forward" | "back" | "left" | "right" | "stop" | "estop"}
+                      or {"goal_mm": [x, y]}: go there (world frame, host/navigator.py)
 
 Every request, GETs included, must carry:
 - a Host of 127.0.0.1:PORT or localhost:PORT. A web page that rebinds its own name to
@@ -26,6 +27,7 @@ that hangs up early is no error of the server's: it is dropped without a word.
 from __future__ import annotations
 
 import json
+import math
 import secrets
 import sys
 import threading
@@ -36,6 +38,7 @@ from urllib.parse import parse_qs, urlsplit
 from mrowa.host.dashboard.feed import BUTTONS
 
 MAX_BODY = 1024
+MAX_GOAL_MM = 1e7            # a goal within the terrain's bound on positions (10 km)
 READ_TIMEOUT_S = 5.0         # for the request line, the headers and the body each
 TOKEN_HEADER = "X-Mrowa-Token"
 HOSTS = ("127.0.0.1", "localhost")
@@ -148,12 +151,17 @@ def make_server(feed, port: int = 0, geometry=None, token: str | None = None,
             except (ValueError, RecursionError):      # not JSON, not UTF-8, nested too deep
                 self._send(400, b'body: not JSON; expected {"button": NAME}\n')
                 return
+            goal = _goal(body)
             button = body.get("button") if isinstance(body, dict) and len(body) == 1 else None
-            if not (isinstance(button, str) and button in BUTTONS):
+            if goal is None and not (isinstance(button, str) and button in BUTTONS):
                 self._send(400, f'body: expected {{"button": NAME}}, NAME one of '
-                                f'{", ".join(BUTTONS)}\n'.encode())
+                                f'{", ".join(BUTTONS)}; or {{"goal_mm": [X, Y]}}, '
+                                f'|X|, |Y| <= {MAX_GOAL_MM:g}\n'.encode())
                 return
-            feed.command(button)
+            if goal is not None:
+                feed.goal(*goal)
+            else:
+                feed.command(button)
             self._send(200, b'{"ok": true}', "application/json")
 
         def _body(self) -> bytes | None:
@@ -182,6 +190,23 @@ def make_server(feed, port: int = 0, geometry=None, token: str | None = None,
     server.token = token
     holder["port"] = server.port
     return server
+
+
+def _goal(body) -> tuple[float, float] | None:
+    """(x, y) from {"goal_mm": [x, y]}, two finite numbers within MAX_GOAL_MM; else None."""
+    if not (isinstance(body, dict) and list(body) == ["goal_mm"]):
+        return None
+    g = body["goal_mm"]
+    if not (isinstance(g, list) and len(g) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in g)):
+        return None
+    try:
+        x, y = float(g[0]), float(g[1])
+    except OverflowError:                      # an integer of hundreds of digits
+        return None
+    if not all(math.isfinite(v) and abs(v) <= MAX_GOAL_MM for v in (x, y)):
+        return None
+    return x, y
 
 
 def _geometry_json(geometry) -> dict:

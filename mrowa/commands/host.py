@@ -66,8 +66,9 @@ def run(args) -> int:
     hmap = HeightMap(20.0, sc.model.foot_radius_mm,
                      (sc.initial_pose.x_mm, sc.initial_pose.y_mm, sc.initial_pose.yaw_deg))
     # --connect: only the robot's link reaches us, and it carries no truth
+    from mrowa.host.navigator import robot_of
     live = LiveHost(hmap, truth_from=None if args.connect else
-                    "the simulator: the world in this process (mrowa host)")
+                    "the simulator: the world in this process (mrowa host)", **robot_of(sc))
     try:
         server = make_server(live, args.port, sc.geometry)
     except OSError as e:

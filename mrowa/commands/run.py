@@ -133,11 +133,13 @@ def start_dashboard(opts: RunOptions, http_port: int):
     from mrowa.host.dashboard.feed import LiveHost
     from mrowa.host.dashboard.server import make_server, serve_in_thread
     from mrowa.host.mapper import HeightMap
+    from mrowa.host.navigator import robot_of
     from mrowa.host.tcp_client import pump
     sc = opts.scenario()
     p = sc.initial_pose
     live = LiveHost(HeightMap(20.0, sc.model.foot_radius_mm, (p.x_mm, p.y_mm, p.yaw_deg)),
-                    truth_from="the simulator: the world process's truth lines (mrowa run --dashboard)")
+                    truth_from="the simulator: the world process's truth lines (mrowa run --dashboard)",
+                    **robot_of(sc))
     try:
         server = make_server(live, http_port, sc.geometry)
     except OSError as e:
