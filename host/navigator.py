@@ -86,6 +86,8 @@ class Navigator:
         self.strikes: dict[tuple[int, int], tuple[float, float]] = {}   # cell -> strike point
         self.stop_now = False
         self.retreat = False                   # the next chunk backs off from a strike
+        self.retreat_dir = (0.0, -1.0)         # ... this way: back the way it came
+        self.retreating = False                # the WALK under way is that
         self.heading = 0.0                     # deg, world: held while going to the goal
         self.chunks = 0
         self.replans = 0
@@ -110,8 +112,8 @@ class Navigator:
         z = td.foot_mm[2]
         prev = self.last_td.get(td.leg)
         self.last_td[td.leg] = (x, y, z)
-        if prev is None or self.state != "walking":
-            return
+        if prev is None or self.state != "walking" or self.retreating:
+            return                              # backing off: feet coming off the face
         rise = z - prev[2]
         travel = math.hypot(x - prev[0], y - prev[1])
         if rise > self.limits.max_step_mm or (
@@ -121,6 +123,7 @@ class Navigator:
             c = self.map.cell_mm
             self.strikes[(math.floor(px / c), math.floor(py / c))] = (px, py)
             self.stop_now = self.retreat = True
+            self.retreat_dir = (-self.walk_dir[0], -self.walk_dir[1])
             self.log.append((td.t_ms, f"strike leg {td.leg} at ({px:.0f}, {py:.0f}) mm, "
                                       f"{rise:.1f} mm up, {travel:.1f} mm on"))
 
@@ -176,8 +179,8 @@ class Navigator:
         if self.retreat:
             # straight back the way it came: the foot on the face lifts off it first
             self.retreat = False
-            ux, uy = -self.walk_dir[0], -self.walk_dir[1]
-            self._send_walk(t_ms, client, ux, uy, self.settings.retreat_mm, yaw)
+            self._send_walk(t_ms, client, *self.retreat_dir, self.settings.retreat_mm, yaw)
+            self.retreating = True
             return
         off = wrap_deg(yaw - self.heading)
         if abs(off) > self.settings.heading_tolerance_deg:
@@ -199,6 +202,7 @@ class Navigator:
                         min(d, steps * self.settings.max_step_mm), yaw)
 
     def _send_walk(self, t_ms: int, client, ux: float, uy: float, dist: float, yaw: float) -> None:
+        self.retreating = False
         bearing = math.degrees(math.atan2(-ux, uy))        # 0 = +Y, 90 = -X (H3)
         self.walk_dir = (ux, uy)
         self.walk_step_mm = dist / math.ceil(dist / self.settings.max_step_mm - 1e-9)

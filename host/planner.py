@@ -54,7 +54,7 @@ class RobotLimits:
 
 
 def limits_for(geometry, foot_radius_mm: float, max_step_mm: float, offset_up_mm: float,
-               margin_mm: float = 30.0) -> RobotLimits:
+               margin_mm: float = 20.0) -> RobotLimits:
     """The footprint from the neutral feet (every leg), a stride of `max_step_mm` each way
     along and across, the foot's radius and `margin_mm`; the step limit 2 mm above the
     20 mm step the robot is known to climb (the map's noise at a step), and at least
