@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mrowa.host.dashboard.feed import BUTTONS, LiveHost
+from mrowa.host.dashboard.server import _goal   # a goal is the one other command
 from mrowa.host.dashboard.server import MAX_BODY, TOKEN_HEADER, make_server, serve_in_thread
 from mrowa.host.mapper import HeightMap
 
@@ -236,8 +237,8 @@ def is_one_button(data: bytes) -> bool:
         body = json.loads(data)
     except (ValueError, RecursionError):
         return False
-    return isinstance(body, dict) and list(body) == ["button"] and \
-        isinstance(body["button"], str) and body["button"] in BUTTONS
+    return (isinstance(body, dict) and list(body) == ["button"] and
+            isinstance(body["button"], str) and body["button"] in BUTTONS) or _goal(body) is not None
 
 
 JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20),
