@@ -22,8 +22,10 @@ from collections import deque
 from typing import Any
 
 from mrowa.firmware.protocol import host_messages as M
+from mrowa.host import planner
 from mrowa.host.link import HostClient
 from mrowa.host.mapper import HeightMap
+from mrowa.host.navigator import NavSettings, Navigator
 from mrowa.host.truth import Truth
 
 DEG = 180.0 / math.pi
@@ -81,7 +83,8 @@ class LiveHost:
     when this dashboard cannot have it."""
 
     def __init__(self, hmap: HeightMap, heartbeat_ns: int = 500_000_000,
-                 truth_from: str | None = None):
+                 truth_from: str | None = None, limits: planner.RobotLimits | None = None,
+                 nav_settings: NavSettings = NavSettings()):
         self.client = HostClient()
         self.map = hmap
         self.lock = threading.Lock()
@@ -102,6 +105,10 @@ class LiveHost:
         self.truth_from = truth_from
         self.truths: deque[Truth] = deque(maxlen=TRUTH_KEPT)
         self.ended = False
+        # going to a goal clicked on the map (host/navigator.py): the robot's limits
+        self.limits = limits or planner.RobotLimits()
+        self.nav_settings = nav_settings
+        self.nav: Navigator | None = None
 
     # UART endpoint (simulation thread) ---------------------------------------------
     def receive(self, t_ns: int, data: bytes) -> None:
@@ -113,6 +120,8 @@ class LiveHost:
                 elif isinstance(msg, M.Telemetry):
                     self._extend_trail(*self.map.to_world(msg.pose_mm[0], msg.pose_mm[1]))
                     self._acknowledge(msg)
+                if self.nav is not None:
+                    self.nav.on_message(msg)
 
     def _acknowledge(self, tel: M.Telemetry) -> None:
         """Mark the presses this telemetry tells taken (or lost); see the module's doc."""
@@ -155,6 +164,8 @@ class LiveHost:
                 self.client.send(M.HostCommand(M.PING))
                 self.heartbeats += 1
                 self.next_ping_ns = t_ns + self.heartbeat_ns
+            if self.nav is not None:
+                self.nav.transmit(t_ns, self.client)
             return self.client.take()
 
     # the simulator's truth (simulation or launcher thread) -------------------------
@@ -171,6 +182,8 @@ class LiveHost:
     def command(self, name: str) -> None:
         """A button pressed: its command sent, and followed until the robot tells of it."""
         with self.lock:
+            if self.nav is not None:
+                self.nav.cancel()               # a button takes control back
             self.send(BUTTONS[name], name)
 
     def send(self, cmd: M.HostCommand, label: str) -> dict[str, Any]:
@@ -187,6 +200,20 @@ class LiveHost:
         self._waiting.append((press, cmd))
         return press
 
+    def goal(self, x_mm: float, y_mm: float) -> None:
+        """Go to (x, y), world frame (a click on the map): a drive in force is stopped
+        first, then the navigator plans and walks, from the telemetry that follows."""
+        with self.lock:
+            if self.nav is not None:
+                self.nav.cancel()
+            if self.driving:
+                self.client.send(M.HostCommand(M.STOP))
+                self.driving = False
+            self.nav = Navigator((x_mm, y_mm), self.map.start, self.limits, self.nav_settings,
+                                 hmap=self.map, cell_mm=self.map.cell_mm,
+                                 foot_radius_mm=self.map.foot_radius_mm)
+            self.sent.append(f"goal {x_mm:.0f} {y_mm:.0f}")
+
     def snapshot(self) -> dict[str, Any]:
         with self.lock:
             tel = self.client.telemetry
@@ -198,7 +225,8 @@ class LiveHost:
                                    "activity": activity(tel, self.last_taken),
                                    "host_rx_dropped": self.client.rx_dropped,
                                    "touchdowns": len(self.client.touchdowns),
-                                   "ended": self.ended, "attitude": self._attitude(tel)}
+                                   "ended": self.ended, "attitude": self._attitude(tel),
+                                   "plan": None if self.nav is None else self.nav.snapshot()}
             if tel is not None:
                 x, y = self.map.to_world(tel.pose_mm[0], tel.pose_mm[1])
                 out["telemetry"] = {
