@@ -35,8 +35,10 @@ HANG_MS = 600_000           # a hang guard, not a bound: the run's end fails the
 AGREE_DEG = 2.0             # estimate vs truth, roll, pitch and yaw
 TURNED_DEG = 15.0           # turn left: the heading up by this (a drive chunk turns 20°)
 STILL_MM, STILL_DEG = 1.0, 0.5   # stopped: what the body may move over a second (truth)
-SETTLE_MM, SETTLE_DEG = 6.0, 2.0    # and its estimate: the leg odometry re-anchors the
-                            # last feet down after the walk's end (4.6 mm, 0.55° seen, truth still)
+SETTLE_MM, SETTLE_DEG = 12.0, 2.0   # and its estimate: the leg odometry re-anchors the
+                            # last feet down after the walk's end (up to 6.4 mm, 0.55° seen with
+                            # the truth still: where the stop lands in the step varies, the
+                            # presses being the browser's); a second's walk moves it 20 mm or more
 
 
 # Debian's browser, no download; missing, the module skips loudly, or fails under CI=true
