@@ -38,7 +38,7 @@ STILL_MM, STILL_DEG = 1.0, 0.5   # stopped: what the body may move over a second
 SETTLE_MM, SETTLE_DEG = 12.0, 2.0   # and its estimate: the leg odometry re-anchors the
                             # last feet down after the walk's end (up to 6.4 mm, 0.55° seen with
                             # the truth still: where the stop lands in the step varies, the
-                            # presses being the browser's); a second's walk moves it 20 mm or more
+                            # presses being the browser's): the truth's stillness above is the proof
 
 
 # Debian's browser, no download; missing, the module skips loudly, or fails under CI=true
