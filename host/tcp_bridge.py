@@ -13,6 +13,9 @@ from __future__ import annotations
 import socket
 
 
+READ_MAX = 4096
+
+
 class TcpBridge:
     def __init__(self, port: int = 0, host: str = "127.0.0.1"):
         if host not in ("127.0.0.1", "localhost"):
@@ -60,23 +63,24 @@ class TcpBridge:
             self._drop_client()
 
     def transmit(self, t_ns: int) -> bytes:
+        """What the host sent since the last quantum, at most READ_MAX bytes: more than
+        the line carries in a quantum at any baud (300 bytes a millisecond at 3 Mbaud)
+        and than the module's buffer holds, so nothing the line could take is held
+        back, and a host sending flat out is slowed by TCP's own flow control instead
+        of holding the world in this loop."""
         self._accept()
         if self.client is None:
             return b""
-        out = bytearray()
-        while True:
-            try:
-                chunk = self.client.recv(4096)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                self._drop_client()
-                break
-            if not chunk:                    # the host hung up; another may connect
-                self._drop_client()
-                break
-            out += chunk
-        return bytes(out)
+        try:
+            chunk = self.client.recv(READ_MAX)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:
+            self._drop_client()
+            return b""
+        if not chunk:                        # the host hung up; another may connect
+            self._drop_client()
+        return chunk
 
     def close(self) -> None:
         self._drop_client()

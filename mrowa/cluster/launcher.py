@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import selectors
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -24,7 +27,8 @@ from dataclasses import dataclass, field
 from mrowa.cluster import liveness
 from mrowa.cluster.liveness import NodeFailed
 from mrowa.cluster.options import RunOptions
-from mrowa.errors import CheckFailed, Terminated
+from mrowa.errors import CheckFailed, InputError, Terminated
+from mrowa.tools.conformance.nodeproc import command_argv
 
 NODE_NAMES = ["world", "master"] + [f"leg {i}" for i in range(1, 7)]
 
@@ -138,11 +142,6 @@ class OutsideLeg:
     (/proc/PID/fd/N: nothing on disk)."""
 
     def __init__(self, leg: int, command: str):
-        import secrets
-        import shutil
-        import tempfile
-        from mrowa.errors import InputError
-        from mrowa.tools.conformance.nodeproc import command_argv
         self.leg = leg
         self.command = command
         self.path = os.path.join(tempfile.gettempdir(), f"mrowa-leg{leg}-{secrets.token_hex(8)}.sock")
@@ -163,7 +162,6 @@ class OutsideLeg:
         return self.listener
 
     def start(self, config_fd: int, env: dict) -> subprocess.Popen:
-        from mrowa.tools.conformance.nodeproc import command_argv
         config = f"/proc/{os.getpid()}/fd/{config_fd}"
         values = {"socket": self.path, "leg": str(self.leg), "config": config}
         env = dict(env, MROWA_SOCKET=self.path, MROWA_LEG=str(self.leg), MROWA_CONFIG=config)
