@@ -195,6 +195,13 @@ def case_seq_deltas(b: Bench, sb: Scoreboard, seed: int) -> None:
 
 # ---- every version byte, command code, data ID, single-bit error ------------------------
 
+def _none_applied(b: Bench, sb: Scoreboard, good) -> None:
+    """After a sweep of rejected frames: the good frame sent after them is taken in
+    order, and none of the rejected ones moved the leg."""
+    _expect(sb, "the good frame after them (in order)", b.answer(good), result=R.OK)
+    sb.torque_below("none applied", b.monitor.last_torque(), HOLD_MAX_NM)
+
+
 @case("P4.4", "every version byte but 0x01, with a good CRC: VERSION_ERROR, counted "
               "(to 255), the sequence untouched", also=("P2.1",))
 def case_version_bytes(b: Bench, sb: Scoreboard, seed: int) -> None:
@@ -209,8 +216,7 @@ def case_version_bytes(b: Bench, sb: Scoreboard, seed: int) -> None:
     for version, x, k in rows:
         _expect(sb, f"version {version:#04x}", b.answer(x), result=R.VERSION_ERROR,
                 rejects=k, crc_errors=0, flags_clear=F.MOVING)
-    _expect(sb, "the good frame after them (in order)", b.answer(y), result=R.OK)
-    sb.torque_below("none applied", b.monitor.last_torque(), HOLD_MAX_NM)
+    _none_applied(b, sb, y)
 
 
 @case("P4.6", "every undefined command code 0x0B…0xFF: UNKNOWN_COMMAND, counted (to "
@@ -224,8 +230,7 @@ def case_command_codes(b: Bench, sb: Scoreboard, seed: int) -> None:
     for k, (code, x) in enumerate(rows, 1):
         _expect(sb, f"command {code:#04x}", b.answer(x), result=R.UNKNOWN_COMMAND,
                 seq=x.mosi[2], command=code, rejects=min(k, 255), flags_clear=F.MOVING)
-    _expect(sb, "the good frame after them (in order)", b.answer(y), result=R.OK)
-    sb.torque_below("none applied", b.monitor.last_torque(), HOLD_MAX_NM)
+    _none_applied(b, sb, y)
 
 
 @case("P2.4", "a frame sealed with every data ID but the leg's own request ID (every "
@@ -244,8 +249,7 @@ def case_data_ids(b: Bench, sb: Scoreboard, seed: int) -> None:
     for did, x, k in rows:
         _expect(sb, f"data ID {did:#04x}", b.answer(x), result=R.CRC_ERROR, crc_errors=k,
                 rejects=0, flags_clear=F.MOVING)
-    _expect(sb, "the good frame after them (in order)", b.answer(y), result=R.OK)
-    sb.torque_below("none applied", b.monitor.last_torque(), HOLD_MAX_NM)
+    _none_applied(b, sb, y)
 
 
 @case("P4.3", "every single-bit error of the frame, CRC field included: CRC_ERROR, "
@@ -261,8 +265,7 @@ def case_crc_every_bit(b: Bench, sb: Scoreboard, seed: int) -> None:
     for k, (bit, x) in enumerate(rows, 1):
         _expect(sb, f"bit {bit} flipped", b.answer(x), result=R.CRC_ERROR,
                 crc_errors=min(k, 255), rejects=0, flags_clear=F.MOVING)
-    _expect(sb, "the good frame after them (in order)", b.answer(y), result=R.OK)
-    sb.torque_below("none applied", b.monitor.last_torque(), HOLD_MAX_NM)
+    _none_applied(b, sb, y)
 
 
 # ---- every length field and padding byte ----------------------------------------------
@@ -294,8 +297,7 @@ def case_length_fields(b: Bench, sb: Scoreboard, seed: int) -> None:
         _expect(sb, f"{code.name} with length field {length}", b.answer(x),
                 result=R.LENGTH_ERROR, rejects=min(k, 255),
                 flags_set=F.TORQUE_ENABLED, flags_clear=F.MOVING | F.ESTOP)
-    _expect(sb, "the good frame after them (in order)", b.answer(y), result=R.OK)
-    sb.torque_below("none applied", b.monitor.last_torque(), HOLD_MAX_NM)
+    _none_applied(b, sb, y)
 
 
 @case("P4.6", "every command with each padding byte after its payload nonzero: "
@@ -318,8 +320,7 @@ def case_padding_bytes(b: Bench, sb: Scoreboard, seed: int) -> None:
         _expect(sb, f"{code.name} with byte {4 + pos} nonzero", b.answer(x),
                 result=R.LENGTH_ERROR, rejects=min(k, 255),
                 flags_set=F.TORQUE_ENABLED, flags_clear=F.MOVING | F.ESTOP)
-    _expect(sb, "the good frame after them (in order)", b.answer(y), result=R.OK)
-    sb.torque_below("none applied", b.monitor.last_torque(), HOLD_MAX_NM)
+    _none_applied(b, sb, y)
 
 
 # ---- value ranges at their boundaries ------------------------------------------------
