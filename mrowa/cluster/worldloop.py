@@ -418,11 +418,16 @@ class WorldLoop:
         the next tick."""
         self._master_send(nodelink.pack_advance_master(nodelink.AdvanceMaster(t_end, [], self.uart_rx)))
         self.uart_rx = b""
+        data = self._master_recv()
+        self._lap("master")
+        return nodelink.unpack_done_master(data).uart
+
+    def _master_recv(self) -> bytes:
+        """The master's DONE within its deadline; a closed link ends the run."""
         data = self.deadline.recv(self.master, "master", self.t)
         if not data:
             raise NodeFailed.closed("master", self.t)
-        self._lap("master")
-        return nodelink.unpack_done_master(data).uart
+        return data
 
     def _master_send(self, msg: bytes) -> None:
         try:
@@ -439,9 +444,7 @@ class WorldLoop:
         self._lap("advance")
 
     def _recv_master(self, t_end: int, count: bool = True) -> bytes:
-        data = self.deadline.recv(self.master, "master", self.t)
-        if not data:
-            raise NodeFailed.closed("master", self.t)
+        data = self._master_recv()
         dm = nodelink.unpack_done_master(data)
         for d, v in zip(self.master_waiting, dm.verdicts):
             d.resolve(v, "" if v else "rejected by the master")
