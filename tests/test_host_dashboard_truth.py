@@ -159,7 +159,7 @@ def hosted(tmp_path, name, with_truth):
     from mrowa.cluster.options import RunOptions
     from mrowa.host import twin
     sc = tmp_path / f"{name}.toml"
-    sc.write_text("commands = []\n[scenario]\nduration_s = 1.5\n")
+    sc.write_text("commands = []\n[scenario]\nduration_s = 2.0\n")
     h = live()
     h.command("forward")
     got = []
@@ -175,9 +175,10 @@ def test_reading_the_truth_leaves_the_hosted_run_bit_for_bit(tmp_path):
     assert ha.snapshot()["cells"] == hb.snapshot()["cells"] and none == []
     # the first quantum's sample, then every 100 ms of virtual time the world's own
     # sample of that gait tick
-    assert [t.t_ns for t in truths] == [1_000_000] + [k * 100_000_000 for k in range(1, 16)]
+    assert [t.t_ns for t in truths] == [1_000_000] + [k * 100_000_000 for k in range(1, 21)]
     assert all(abs(t.rpy_rad[0]) < 0.05 and abs(t.rpy_rad[1]) < 0.05 for t in truths)
-    assert truths[-1].position_mm[1] - truths[0].position_mm[1] > 0.1    # it has set off
+    # it has set off once the IMU's calibration let it (1.3 s: docs/imu.md)
+    assert truths[-1].position_mm[1] - truths[0].position_mm[1] > 0.1
 
 
 def test_run_dashboard_serves_the_world_process_truth_beside_the_estimate(tmp_path):

@@ -133,3 +133,21 @@ def test_a_pose_command_poses_the_body_with_the_signs_it_names(tmp_path):
     assert math.degrees(roll) == pytest.approx(6.0, abs=0.3)
     assert math.degrees(pitch) == pytest.approx(4.0, abs=0.3)
     assert z == pytest.approx(15.0, abs=1.0)
+
+
+def test_a_command_before_the_imus_calibration_waits_for_it(tmp_path):
+    """A turn due at 0.2 s, before the IMU's 50 standing readings (they begin at 0.32 s):
+    the walk waits for them, so the heading starts at the start's. (Before, the walk set
+    off uncalibrated at 1.2 s and the IMU calibrated at the next standing pause, taking
+    the turned heading for 0: 19° off from there on.)"""
+    sc = tmp_path / "turns.toml"
+    sc.write_text('[scenario]\nduration_s = 6\n'
+                  '[[commands]]\nat_s = 0.2\nturn_deg = 20.0\n'
+                  '[[commands]]\nat_s = 3.5\nturn_deg = 20.0\n')
+    lp = inprocess.loop(RunOptions(scenario_path=str(sc)))
+    r = lp.run()
+    assert r["problems"] == [] and r["falls"] == 0
+    assert abs(r["heading_deg"] - 40.0) <= 5.0, r["heading_deg"]
+    first_estimate_ns = lp.stats.attitude_err[0][0]
+    assert first_estimate_ns <= 1_400_000_000, first_estimate_ns
+    assert r["heading_rms_deg"] <= 1.0, r["heading_rms_deg"]

@@ -60,10 +60,11 @@ class MasterSettings:
     max_touchdown_wait_ns: int = 300_000_000
     # the localisation module (docs/imu.md): read on CS6 every tick when fitted; the
     # body levelled on its attitude; the first command waits at most this long for the
-    # IMU's start-up calibration
+    # IMU's start-up calibration (its readings begin 0.32 s after power-up, and 50 take
+    # 1 s: a command at 0 s walks at 1.3 s)
     imu_fitted: bool = True
     levelling: bool = True
-    max_calibration_wait_ns: int = 1_000_000_000
+    max_calibration_wait_ns: int = 2_000_000_000
 
 
 class CentralUnit:
@@ -96,6 +97,7 @@ class CentralUnit:
         self._reading_t: int | None = None
         self._tilt_rot = None                # the estimate's tilt as a rotation, cached
         self._calibration_wait_ns = 0
+        self._calibration_closed = False
 
     def _startup(self, leg: int):
         """Until a leg reports its torque on, it gets the start-up commands instead of
@@ -199,6 +201,8 @@ class CentralUnit:
                 self.attitude.update(r, self._planned_body_accel_g(r.t_ns))
                 self._tilt_rot = None
             return False
+        if self._calibration_closed:
+            return False
         # not yet calibrated: the robot stands on its start until the first command
         if fresh:
             self.attitude.calibrate(r, self._standing_up())
@@ -208,7 +212,13 @@ class CentralUnit:
         if self.attitude.calibrated_enough and self.attitude.finish_calibration():
             return False
         self._calibration_wait_ns += self.settings.gait_tick_ns
-        return self._calibration_wait_ns <= self.settings.max_calibration_wait_ns
+        if self._calibration_wait_ns <= self.settings.max_calibration_wait_ns:
+            return True
+        # the walk goes on without an attitude for the whole run: calibrated later, away
+        # from the start, the estimate would take a turned heading for 0 and a slope for
+        # level (a turn at 0.2 s once left the heading 20° off for the rest of the run)
+        self._calibration_closed = True
+        return False
 
     def _planned_body_accel_g(self, t_read_ns: int):
         """The body's acceleration (O_R, g) the walk plan makes around what a reading

@@ -91,7 +91,7 @@ class HostLink:
              planner: walk.WalkPlanner, miso_bad: Mapping[int, int] | None = None,
              attitude: tuple[float, float, float] | None = None) -> None:
         """attitude: the IMU's estimate (roll, pitch, yaw rad) if the master has one; its
-        roll and pitch go into the odometry (H6.1)."""
+        roll, pitch and yaw go into the odometry (H6.1)."""
         self._t_ns = t_ns
         for seq, cmd in self.inbox:
             self._apply(t_ns, seq, cmd, planner)
@@ -109,7 +109,8 @@ class HostLink:
         stance = {leg for leg in statuses
                   if planner.segment(leg, t_ns).phase in gait.ON_GROUND}
         tilt = None if attitude is None else (attitude[0], attitude[1])
-        for td in self.odometry.update(t_ns, feet, stance, tilt):
+        heading = None if attitude is None else attitude[2]
+        for td in self.odometry.update(t_ns, feet, stance, tilt, heading):
             self._send(M.TOUCHDOWN, M.pack_touchdown(M.TouchdownEvent(
                 t_ns // 1_000_000, td.leg, td.pose_ok, td.foot_mm, self.touchdowns)))
             self.touchdowns += 1

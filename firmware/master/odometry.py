@@ -1,12 +1,12 @@
 """The master's own pose estimate: leg odometry from the feet on the ground, with the
-IMU's roll and pitch when the master has them.
+IMU's attitude when the master has it.
 
 A foot in stance stays put on the ground (the world's truth: a stance foot's centre moves
 < 0.3 mm), so every foot that touches down is *anchored* at its position in the odometry
 frame, computed from the current body pose and the FK of its measured joint angles. Each
 gait tick the body pose is re-fitted to the anchored feet still down. With the IMU's
-attitude (firmware/master/attitude.py) roll and pitch are the IMU's and the feet fix yaw
-and translation (two or more feet; the translation alone with one). Without it: a rigid
+attitude (firmware/master/attitude.py) roll, pitch and yaw are the IMU's and the feet fix
+the translation (the fit without the IMU's heading: yaw too, from two or more). Without it: a rigid
 3-D fit (Kabsch) with three or more, yaw and translation with two (roll and pitch held),
 the translation alone with one, nothing with none. An anchored foot whose residual
 exceeds `slip_mm` has slipped (a foot on a step's edge) and is re-anchored where it is now.
@@ -104,14 +104,16 @@ class LegOdometry:
 
     def update(self, t_ns: int, feet: Mapping[int, tuple[bool, np.ndarray]],
                stance: Collection[int] = (),
-               tilt: tuple[float, float] | None = None) -> list[Touchdown]:
+               tilt: tuple[float, float] | None = None,
+               heading: float | None = None) -> list[Touchdown]:
         """One gait tick: leg -> (foot contact, foot in O_R mm). Returns new touchdowns.
 
         `stance`: the legs the gait holds on the ground. An anchored foot of one of them
         stays anchored while its switch opens: with five or six feet down, a foot that
         carries next to nothing opens its switch for a tick or two without moving, and
         re-anchoring it at a pose fitted from fewer feet ratchets that pose's error into
-        the map (docs/host-link.md). `tilt`: the IMU's (roll, pitch), rad, when known."""
+        the map (docs/host-link.md). `tilt`: the IMU's (roll, pitch), rad, when known;
+        `heading`: its yaw (rad, unwrapped, 0 the start's heading), when known with it."""
         down = {leg: p for leg, (c, p) in feet.items()
                 if c or (leg in stance and leg in self.anchors)}
         if not self.started:
@@ -154,7 +156,7 @@ class LegOdometry:
             relanded = [k for k in pressed_held if k in self.floated]
             self.floated.update(k for k in held if not feet[k][0])
             firm = [k for k in pressed_held if k not in self.provisional and k not in relanded]
-            self._fit_tilted(firm or pressed_held or held, down, tilt)
+            self._fit_tilted(firm or pressed_held or held, down, tilt, heading)
             if firm:
                 for leg in relanded:
                     del self.anchors[leg]
@@ -225,11 +227,21 @@ class LegOdometry:
         return held
 
     def _fit_tilted(self, held: list[int], down: Mapping[int, np.ndarray],
-                    tilt: tuple[float, float]) -> None:
-        """Roll and pitch from the IMU; yaw and the translation fitted to the held feet
-        (a planar Kabsch fit of the tilted feet's ground plan on their anchors)."""
+                    tilt: tuple[float, float], heading: float | None = None) -> None:
+        """Roll and pitch from the IMU; with its heading, the translation alone fitted to
+        the held feet; without, yaw and the translation (a planar Kabsch fit of the tilted
+        feet's ground plan on their anchors)."""
         _yaw_before = rpy_of(self.r)[2]
         tilt_r = rot_zxy(0.0, tilt[1], tilt[0])
+        if heading is not None:
+            # the gyro sees the body turn on feet that slip as it turns; the feet do not
+            # (turning 18°, the feet's yaw fell 2.2° short, the IMU's within 0.7°)
+            self.r = rot_zxy(heading, 0.0, 0.0) @ tilt_r
+            if held:
+                self.t = (np.array([self.anchors[k] for k in held])
+                          - np.array([down[k] for k in held]) @ self.r.T).mean(axis=0)
+            self.yaw_unwrapped = heading
+            return
         if not held:
             self.r = rot_zxy(_yaw_before, tilt[1], tilt[0])
             return

@@ -247,8 +247,8 @@ class LiveHost:
             return out
 
     def _attitude(self, tel: M.Telemetry | None) -> dict[str, Any]:
-        """The robot's estimate (its telemetry: the IMU's roll and pitch, the odometry's
-        yaw, turned into the world by the start's yaw) and the simulator's truth at the
+        """The robot's estimate (its telemetry: the IMU's roll, pitch and yaw, the yaw
+        turned into the world by the start's) and the simulator's truth at the
         same moment: the kept sample nearest the telemetry's time. Degrees; yaw wrapped."""
         out: dict[str, Any] = {"estimate": None, "truth": None, "truth_from": self.truth_from,
                                "truth_note": None if self.truth_from else NO_TRUTH}
