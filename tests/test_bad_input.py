@@ -1,8 +1,10 @@
 """Bad input, as a careless user gives it: every case exits 2 before anything runs, with
 one line on stderr naming the argument, file or key, no traceback, and nothing written.
 
-The CLI runs as a subprocess (`python -m mrowa`), so exit codes and stderr are the real
-ones. In the argument lists `{in}` is the case's input file, `{out}` an existing empty
+The table runs through the CLI's own entry point, `mrowa.cli.main`, in this process (one
+interpreter for the ~120 cases, not one each); a sample of it runs as a subprocess
+(`python -m mrowa`) too, so the real process's exit code and stderr are shown to be
+main()'s. In the argument lists `{in}` is the case's input file, `{out}` an existing empty
 folder that must stay empty, and `{new}` a path that must not come to exist. Every case
 that could start a simulation if its check regressed asks for 0.01 s of it, so a
 regression fails on the exit code instead of running on.
@@ -10,6 +12,8 @@ regression fails on the exit code instead of running on.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import socket
 import subprocess
@@ -38,6 +42,19 @@ def free_port() -> int:
 
 
 def cli(args: list[str], cwd) -> tuple[int, str]:
+    """main(args) in this process (cwd is the test's own folder already): its exit code
+    and what it wrote on stderr. An exception it lets out fails the test, traceback and
+    all, as the subprocess's would."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = main(args)
+        except SystemExit as e:              # argparse's usage errors
+            code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+    return code, err.getvalue()
+
+
+def cli_process(args: list[str], cwd) -> tuple[int, str]:
     p = subprocess.run([sys.executable, "-m", "mrowa", *args], capture_output=True,
                        text=True, cwd=cwd, stdin=subprocess.DEVNULL)
     return p.returncode, p.stderr
@@ -285,6 +302,31 @@ def test_a_bad_argument(place, args, names):
                 for a in args]
         code, err = cli(fill(args, "[scenario]\n" if "{in}" in args else None), tmp)
     assert_refused(code, err, names)
+    check()
+
+
+# ---- the real process: a sample of the table as `python -m mrowa` ----------------------
+
+PROCESS_SAMPLE = [
+    pytest.param(["run", "{in}", "--out", "{new}", *SHORT], SCENARIOS[0], id="run-not-utf8"),
+    pytest.param(["run", "{in}", "--out", "{new}", *SHORT], SCENARIOS[13], id="run-start-off"),
+    pytest.param(["host", "{in}", "--port", "0", "--fast", "--exit-at-end", *SHORT], SCENARIOS[8],
+                 id="host-duration"),
+    pytest.param(["geometry", "--file", "{in}"], GEOMETRIES[2], id="geometry-a1"),
+    pytest.param(["experiment", "crc", "--exact-only", "--crc", "CRC-8/SMBUS", "--ber", "0.1",
+                  "--no-progress", "--out", "{in}"], RESUMES[0], id="resume-bytes"),
+]
+
+
+@pytest.mark.parametrize("args,case", PROCESS_SAMPLE)
+def test_the_process_exits_as_main_returns(place, args, case):
+    """The exit code and the one stderr line of `python -m mrowa` are main()'s."""
+    tmp, fill, check = place
+    content, names = case.values
+    argv = fill(args, content)
+    code, err = cli_process(argv, tmp)
+    assert_refused(code, err, names)
+    assert (code, err) == cli(argv, tmp)
     check()
 
 
