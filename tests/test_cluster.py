@@ -26,6 +26,15 @@ features = []
 """
 
 
+def twin_run(sc: str, **opts) -> dict:
+    """The run in the in-process twin: what the walk does is the eight processes' run bit
+    for bit (test_the_in_process_twin_gives_the_same_run_bit_for_bit), at one process's
+    cost. For the tests of what the robot does rather than of the processes."""
+    from mrowa.cluster import inprocess
+    from mrowa.cluster.options import RunOptions
+    return inprocess.run(RunOptions(scenario_path=sc, **opts))
+
+
 def mrowa_run(*args, timeout=600):
     p = subprocess.run([sys.executable, "-m", "mrowa", "run", "--json", "--no-progress", *args],
                        capture_output=True, text=True, timeout=timeout)
@@ -86,8 +95,8 @@ def test_summary_fields_and_ledger_invariant(short_walk):
 
 def test_flat_walk_distance_within_10_percent(tmp_path):
     sc = scenario(tmp_path, "flat", 25.0, "[[commands]]\nat_s = 0.2\nwalk_mm = 600.0\n")
-    code, r, err = mrowa_run(sc)
-    assert code == 0, err
+    r = twin_run(sc)
+    assert r["problems"] == [], r["problems"]
     assert r["commanded_distance_m"] == pytest.approx(0.6)
     assert abs(r["distance_m"] - 0.6) <= 0.06, r
     assert r["falls"] == 0
@@ -121,8 +130,8 @@ def test_flat_walk_in_the_wave_gait_keeps_five_feet_down(tmp_path):
 
 def test_turn_90_degrees_within_10(tmp_path):
     sc = scenario(tmp_path, "turn", 20.0, "[[commands]]\nat_s = 0.2\nturn_deg = 90.0\n")
-    code, r, err = mrowa_run(sc)
-    assert code == 0, err
+    r = twin_run(sc)
+    assert r["problems"] == [], r["problems"]
     assert r["commanded_heading_deg"] == pytest.approx(90.0)
     assert abs(r["heading_deg"] - 90.0) <= 10.0, r
 
@@ -155,6 +164,7 @@ def test_default_scenario_stability_margin_never_below_zero(default_course):
     assert r["min_stability_margin_mm"] >= 0.0, r["min_stability_margin_mm"]
 
 
+@pytest.mark.slow        # a second whole course (2 min): CI's `make test-slow` runs it
 def test_the_course_is_climbed_from_a_start_10_mm_back():
     """The course is one trajectory of a chaotic walk; from here the master once stopped
     the walk on the ramp (a foot held at its reach's edge had its targets rejected), and
@@ -167,10 +177,8 @@ def test_the_course_is_climbed_from_a_start_10_mm_back():
 
 
 def test_crc_none_lets_corrupted_targets_reach_the_joints_default_crc_does_not(short_walk):
-    code_n, none, err = mrowa_run(short_walk, "--crc", "none", "--ber", "1e-3", "--seed", "5")
-    code_d, dflt, err2 = mrowa_run(short_walk, "--ber", "1e-3", "--seed", "5")
-    assert none is not None, err
-    assert dflt is not None, err2
+    none = twin_run(short_walk, crc="none", ber=1e-3, seed=5)
+    dflt = twin_run(short_walk, ber=1e-3, seed=5)
     def legs_escaped(r):
         return sum(row[d]["corrupted_accepted"] for row in r["ledger"]["legs"] for d in ("mosi", "miso"))
 

@@ -305,6 +305,7 @@ def open_ground(tmp_path_factory):
     return walk_to_goal(tmp_path_factory.mktemp("open"), "", 40)    # reached at 36.8 s
 
 
+@pytest.mark.slow        # 110 s of walking (80 s of wall time): CI's `make test-slow`
 def test_the_host_plans_round_a_wall_and_reaches_the_goal_without_a_fall(round_the_wall):
     r, nav, xy = round_the_wall
     assert r.result["falls"] == 0 and r.result["halts"] == 0, r.result["problems"]

@@ -244,7 +244,11 @@ def _geometry_json(geometry) -> dict:
                       "d1": g.d1_mm, "d2": g.d2_mm, "d3": g.d3_mm} for g in geometry.legs]}
 
 
+SHUTDOWN_POLL_S = 0.05       # shutdown() waits up to this for the serving loop to see it
+
+
 def serve_in_thread(server: ThreadingHTTPServer) -> threading.Thread:
-    th = threading.Thread(target=server.serve_forever, name="dashboard", daemon=True)
+    th = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": SHUTDOWN_POLL_S},
+                          name="dashboard", daemon=True)
     th.start()
     return th
