@@ -15,6 +15,7 @@ chip-select, MOSI as the receiving leg clocked it in, MISO as the master clocked
 from __future__ import annotations
 
 import json
+import struct
 from pathlib import Path
 
 from mrowa.bus.faults import CS_COUNT, IMU_CS
@@ -25,6 +26,7 @@ from mrowa.outfiles import StreamFile
 
 FRAMES_NAME = "frames.jsonl"
 VCD_NAME = "bus.vcd"
+PCAP_NAME = "bus.pcap"
 
 
 class FrameLog:
@@ -199,6 +201,53 @@ class VcdWriter:
         if not self.f.closed:
             self.f.write(f"#{self.t + 1}\n")
         self.f.commit()
+
+
+class PcapWriter:
+    """The transfers as a pcap file (docs/protocol.md P9.4), for Wireshark and tshark
+    with the dissector in bus/wireshark/mrowa.lua: one record per chip-select period,
+    stamped with its start in nanoseconds, link-layer type USER0 (147), each record a
+    12-byte header then MOSI as the leg clocked it and MISO as the master clocked it.
+    (The format is a 24-byte header and 16 bytes a record: struct does it, no library.)"""
+
+    MAGIC_NS = 0xA1B23C4D            # nanosecond timestamps
+    LINKTYPE_USER0 = 147
+    VERSION = 1
+    HEADER = struct.Struct(">BBBBHHI")   # version, cs, leg, crc id, len mosi, len miso, end − start ns
+
+    def __init__(self, path: str | Path, crc_name: str):
+        self.path = Path(path)
+        self.f = StreamFile(self.path, encoding=None)
+        self.crc_id = pcap_crc_id(crc_name)
+        self.f.write(struct.pack("<IHHiIII", self.MAGIC_NS, 2, 4, 0, 0, 65535, self.LINKTYPE_USER0))
+
+    @property
+    def error(self) -> str | None:
+        return self.f.error
+
+    def abort(self) -> None:
+        self.f.abort()
+
+    def write(self, r: TransferResult, wire) -> None:
+        if self.f.closed:
+            return
+        mosi = r.mosi if r.mosi else r.sent_mosi[:len(r.miso)]
+        leg = 0 if r.cs == IMU_CS else r.cs + 1
+        body = self.HEADER.pack(self.VERSION, r.cs, leg, self.crc_id, len(mosi), len(r.miso),
+                                min(r.end_ns - r.t_ns, 0xFFFFFFFF)) + mosi + r.miso
+        sec, ns = divmod(r.t_ns, 1_000_000_000)
+        self.f.write(struct.pack("<IIII", sec, ns, len(body), len(body)) + body)
+
+    def close(self) -> None:
+        self.f.commit()
+
+
+def pcap_crc_id(name: str) -> int:
+    """The CRC's number in a pcap record: its place in the catalogue (P3.1, `mrowa crc
+    list`'s order), 0xFF for custom parameters."""
+    from mrowa.firmware.protocol.crc import CATALOGUE, lookup
+    spec = lookup(name)                  # checked before the run started
+    return CATALOGUE.index(spec) if spec in CATALOGUE else 0xFF
 
 
 class TraceDir:

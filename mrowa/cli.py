@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "mrowa.commands.experiment",
     "mrowa.commands.conformance",
     "mrowa.commands.host",
+    "mrowa.commands.trace",
 )
 
 

@@ -69,17 +69,18 @@ class StreamFile:
     writer deep in a loop fails quietly and its owner stops at the next check; `commit()`
     raises it (OutputError) if the owner has not looked."""
 
-    def __init__(self, path: str | Path, encoding: str = "utf-8"):
+    def __init__(self, path: str | Path, encoding: str | None = "utf-8"):
+        """encoding None: a binary file, written bytes."""
         self.path = Path(path)
         self.tmp = temporary_name(self.path)
         self.error: str | None = None
         self.f = None
         try:
-            self.f = self.tmp.open("w", encoding=encoding)
+            self.f = self.tmp.open("wb") if encoding is None else self.tmp.open("w", encoding=encoding)
         except OSError as e:
             self._fail(e)
 
-    def write(self, text: str) -> None:
+    def write(self, text: str | bytes) -> None:
         if self.f is None:
             return
         try:

@@ -16,6 +16,7 @@ TOOLS = {
     "sigrok-cli": ("the VCD decode check (tests/test_bus_trace.py)", "apt-get install sigrok-cli"),
     "chromium": ("the dashboard's browser test (tests/test_host_dashboard_browser.py)",
                  "apt-get install chromium chromium-driver"),
+    "tshark": ("the pcap dissector's check (tests/test_bus_decoders.py)", "apt-get install tshark"),
 }
 
 # Hypothesis times each example (200 ms by default) and its data generation: wall-clock

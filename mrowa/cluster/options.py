@@ -61,6 +61,7 @@ class RunOptions:
     crc: str | None = None               # None: the protocol's default CRC
     out_dir: str | None = None
     vcd: bool = False
+    pcap: bool = False                   # with out_dir: bus.pcap (docs/protocol.md P9.4)
     realtime: bool = False
     host_port: int | None = None         # the world's Bluetooth bridge on 127.0.0.1 (--dashboard)
     coupling: str | None = None          # "windowed" / "tight"; None: the scenario's [cluster]
@@ -157,7 +158,7 @@ class RunOptions:
         types = {"scenario_path": (str, type(None)), "seed": (int, type(None)),
                  "duration_s": (int, float, type(None)), "ber": (int, float, type(None)),
                  "crc": (str, type(None)), "out_dir": (str, type(None)),
-                 "vcd": (bool,), "realtime": (bool,), "host_port": (int, type(None)),
+                 "vcd": (bool,), "pcap": (bool,), "realtime": (bool,), "host_port": (int, type(None)),
                  "coupling": (str, type(None)),
                  "deadline_s": (int, float), "startup_deadline_s": (int, float)}
         for k, v in raw.items():

@@ -69,11 +69,14 @@ class RunSetup:
     def tracers(self) -> list:
         if not self.opts.out_dir:
             return []
-        from mrowa.bus.trace import FrameLog, VcdWriter, FRAMES_NAME, VCD_NAME
+        from mrowa.bus.trace import (FRAMES_NAME, PCAP_NAME, VCD_NAME, FrameLog, PcapWriter,
+                                     VcdWriter)
         out = Path(self.opts.out_dir)
         tr = [FrameLog(out / FRAMES_NAME)]
         if self.opts.vcd:
             tr.append(VcdWriter(out / VCD_NAME))
+        if self.opts.pcap:
+            tr.append(PcapWriter(out / PCAP_NAME, self.crc_name))
         return tr
 
     def note_sent(self, cs: int, mosi: bytes, t_ns: int) -> None:

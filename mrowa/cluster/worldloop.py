@@ -716,7 +716,7 @@ class WorldLoop:
 
     def _close_traces(self) -> dict[str, str]:
         """The traces closed, each renamed to its name once whole; the files written."""
-        from mrowa.bus.trace import FrameLog
+        from mrowa.bus.trace import FrameLog, PcapWriter
         from mrowa.errors import OutputError
         files = {}
         for tr in self.traces:
@@ -728,7 +728,7 @@ class WorldLoop:
             except OutputError as e:
                 self._output_failed(f"{e}: the run's remaining files were not written")
                 continue
-            files["frames" if isinstance(tr, FrameLog) else "vcd"] = str(tr.path)
+            files[{FrameLog: "frames", PcapWriter: "pcap"}.get(type(tr), "vcd")] = str(tr.path)
         self.wire.tracers = []
         return files
 

@@ -50,6 +50,8 @@ def register(sub) -> None:
                         "torque exchange every quantum")
     p.add_argument("--out", metavar="DIR", help="write frames.jsonl, ground truth and plots here")
     p.add_argument("--vcd", action="store_true", help="with --out: also write bus.vcd")
+    p.add_argument("--pcap", action="store_true",
+                   help="with --out: also write bus.pcap (Wireshark, with `mrowa trace install`)")
     p.add_argument("--realtime", action="store_true", help="pace virtual time to the wall clock")
     p.add_argument("--dashboard", nargs="?", type=int, const=8765, metavar="PORT",
                    help="serve the live host dashboard on 127.0.0.1:PORT (default 8765; 0: any "
@@ -78,6 +80,8 @@ def options(args) -> RunOptions:
         raise InputError(f"argument SCENARIO.toml: {args.scenario}: no such file")
     if args.vcd and not args.out:
         raise InputError("argument --vcd: needs --out DIR")
+    if args.pcap and not args.out:
+        raise InputError("argument --pcap: needs --out DIR")
     output_dir("--out", args.out)
     out = os.path.abspath(args.out) if args.out else None
     host_port = None
@@ -88,7 +92,7 @@ def options(args) -> RunOptions:
         host_port = _free_port()
     opts = RunOptions(scenario_path=os.path.abspath(args.scenario) if args.scenario else None,
                       seed=args.seed, duration_s=args.duration, ber=args.ber, crc=args.crc,
-                      out_dir=out, vcd=args.vcd, realtime=args.realtime, host_port=host_port,
+                      out_dir=out, vcd=args.vcd, pcap=args.pcap, realtime=args.realtime, host_port=host_port,
                       coupling=args.coupling,
                       deadline_s=args.deadline if args.deadline is not None else liveness.DEFAULT_GRACE_S,
                       startup_deadline_s=(args.startup_deadline if args.startup_deadline is not None

@@ -12,7 +12,7 @@ SPEC_CLAUSES = (
     "P6.1", "P6.2", "P6.3", "P6.4", "P6.5", "P6.5.1", "P6.5.2",
     "P7.1", "P7.2", "P7.3", "P7.4", "P7.5", "P7.6",
     "P8.1", "P8.2", "P8.3", "P8.4", "P8.5", "P8.6",
-    "P9.1", "P9.2", "P9.3",
+    "P9.1", "P9.2", "P9.3", "P9.4",
     "P10", "P11",
     "P12.1", "P12.2", "P12.3",
 )
@@ -31,5 +31,6 @@ NOT_A_NODE_CLAUSE = {
     "P9.1": "emulator fault chain",
     "P9.2": "emulator ledger",
     "P9.3": "emulator traces",
+    "P9.4": "emulator pcap: tests/test_bus_decoders.py",
     "P11": "tools",
 }

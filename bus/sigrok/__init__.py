@@ -1,0 +1,1 @@
+"""The bus's sigrok protocol decoder (`mrowa/`, installed by `mrowa trace install`)."""

@@ -1,0 +1,1 @@
+"""The bus pcap's Wireshark dissector, mrowa.lua (installed by `mrowa trace install`)."""
