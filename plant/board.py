@@ -26,7 +26,7 @@ from mrowa.firmware.leg.peripherals import PWMPER
 from mrowa.firmware.leg.servo import LegFirmware
 
 from .hbridge import BridgeCircuit, HBridgeParams
-from .mechanics import LegDrive, LegState
+from .mechanics import LegDrive, LegMechanicalState
 from .motor import MotorParams
 from .sensors import CurrentSense, CurrentSenseParams, EncoderParams, FootSwitch, seeded_rng
 
@@ -144,7 +144,7 @@ class LegNode:
 
     def __init__(self, geom: LegGeometry, firmware_config: LegFirmwareConfig | None = None,
                  board_config: BoardConfig | None = None, seed: int | str = 0,
-                 name: str | None = None, initial: LegState | None = None):
+                 name: str | None = None, initial: LegMechanicalState | None = None):
         self.geom = geom
         self.board = LegBoard(board_config, seed, name or f"leg{geom.leg}")
         if initial is not None:
@@ -155,7 +155,7 @@ class LegNode:
         self.next_tick_ns = 0
         self._k = self.board.k
 
-    def advance(self, t_end_ns: int, state: LegState) -> LegDrive:
+    def advance(self, t_end_ns: int, state: LegMechanicalState) -> LegDrive:
         """Run firmware and electronics from the present to t_end_ns against the joint
         state `state` (frozen over the quantum); the torques for the next quantum."""
         return LegDrive(np.array(self.advance_nm(t_end_ns, state.q_rad, state.qd_rad_s,

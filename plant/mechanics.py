@@ -16,7 +16,7 @@ from mrowa.config import Where, as_float, reject_unknown
 
 
 @dataclass
-class LegState:
+class LegMechanicalState:
     """One leg's mechanical state as its sensors see it (before quantisation)."""
 
     q_rad: np.ndarray          # shape (3,)

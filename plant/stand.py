@@ -3,7 +3,7 @@ is simulated in pymunk (links with mass, gravity, the seed's support spring, har
 a ground block the foot presses on, the foot switch from the contact force); the coxa
 is a 1-DOF rotating inertia with friction. It offers a leg node what the world will:
 
-    state = stand.advance(t_end_ns, drive)    # joint torques in, LegState out
+    state = stand.advance(t_end_ns, drive)    # joint torques in, LegMechanicalState out
 
 Units SI (m, kg, s, rad, N·m) inside; the pymunk plane is x = radial outward from the
 coxa axis, y = up; the q2 axis sits at the origin. Angles follow the seed's DH
@@ -29,7 +29,7 @@ import pymunk
 
 from mrowa.firmware.kinematics import LegGeometry
 
-from .mechanics import LegDrive, LegState
+from .mechanics import LegDrive, LegMechanicalState
 from .motor import MotorParams
 
 FOOT_TYPE = 1
@@ -172,13 +172,13 @@ class TestStand:
         self.ground = g
 
     # ---- the mechanics interface ----------------------------------------------------
-    def state(self) -> LegState:
+    def state(self) -> LegMechanicalState:
         f, t = self.femur, self.tibia
         q = np.array([self.coxa.angle, f.angle, t.angle - f.angle])
         qd = np.array([self.coxa.omega, f.angular_velocity, t.angular_velocity - f.angular_velocity])
-        return LegState(q, qd, self.contact_force_n > self.p.switch_force_n)
+        return LegMechanicalState(q, qd, self.contact_force_n > self.p.switch_force_n)
 
-    def advance(self, t_end_ns: int, drive: LegDrive) -> LegState:
+    def advance(self, t_end_ns: int, drive: LegDrive) -> LegMechanicalState:
         """Apply the joint torques (N·m at each joint, after the gearbox) until t_end_ns."""
         try:
             t_end_ns = operator.index(t_end_ns)

@@ -23,7 +23,7 @@ from mrowa.geometry import default as default_geometry
 from mrowa.plant import model as model_mod
 from mrowa.plant import terrain as terrain_mod
 from mrowa.plant.imu.truth import TruthLog
-from mrowa.plant.mechanics import InitialPose, LegDrive, LegState
+from mrowa.plant.mechanics import InitialPose, LegDrive, LegMechanicalState
 from mrowa.plant.model import ModelParams
 from mrowa.plant.terrain import Terrain
 
@@ -53,7 +53,7 @@ class GroundTruth:
     body_rpy_rad: np.ndarray           # (3,) roll, pitch, yaw
     com_mm: np.ndarray                 # (3,) whole-robot centre of mass
     foot_position_mm: np.ndarray       # (6, 3) foot sphere centres
-    foot_contact: np.ndarray           # (6,) bool, as the LegStates report
+    foot_contact: np.ndarray           # (6,) bool, as the LegMechanicalStates report
     foot_force_n: np.ndarray           # (6,) touch sensors' normal force
     ground_under_feet_mm: np.ndarray   # (6,) exact terrain height below each foot
     stability_margin_mm: float
@@ -185,7 +185,7 @@ class World:
 
     quantum_ns must be a whole number of timesteps. step_arrays() is the fast path
     (arrays in, the world's own arrays out, overwritten by the next step); step() the
-    convenience wrapper with LegDrive / LegState.
+    convenience wrapper with LegDrive / LegMechanicalState.
     """
 
     def __init__(self, geometry: Geometry | None = None, model_params: ModelParams | None = None,
@@ -263,7 +263,7 @@ class World:
     # -- setting up -------------------------------------------------------------------
 
     def reset(self, initial_pose: InitialPose = InitialPose(), *, settle_ns: int = 300_000_000,
-              where: Where | None = None) -> list[LegState]:
+              where: Where | None = None) -> list[LegMechanicalState]:
         """Put the robot down at `initial_pose` in its neutral posture, the lowest-reaching foot
         touching the ground, at rest. With settle_ns > 0 the joints are then held at the
         neutral posture (stiff virtual springs) while the body settles onto its feet for
@@ -377,7 +377,7 @@ class World:
             body_rate[i] = jac[2, :_FREE_QVEL] @ body_qvel
         return clearance, grad, body_rate
 
-    def step(self, drives: list[LegDrive]) -> list[LegState]:
+    def step(self, drives: list[LegDrive]) -> list[LegMechanicalState]:
         """One quantum with one LegDrive per leg (legs 1..6 in order)."""
         if len(drives) != LEGS:
             raise ValueError(f"expected {LEGS} LegDrives, got {len(drives)}")
@@ -388,8 +388,8 @@ class World:
         """(q, qd, foot_contact) now, as step_arrays() returns them (the world's own arrays)."""
         return self._q, self._qd, self._contact
 
-    def leg_states(self) -> list[LegState]:
-        return [LegState(q_rad=self._q[i].copy(), qd_rad_s=self._qd[i].copy(),
+    def leg_states(self) -> list[LegMechanicalState]:
+        return [LegMechanicalState(q_rad=self._q[i].copy(), qd_rad_s=self._qd[i].copy(),
                          foot_contact=bool(self._contact[i])) for i in range(LEGS)]
 
     def _read_out(self) -> None:

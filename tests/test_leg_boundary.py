@@ -10,7 +10,7 @@ import pytest
 import mrowa.firmware.leg as fwleg
 from mrowa import geometry
 from mrowa.plant.board import LegNode
-from mrowa.plant.mechanics import LegState
+from mrowa.plant.mechanics import LegMechanicalState
 
 
 def test_firmware_imports_nothing_physical():
@@ -63,7 +63,7 @@ def test_firmware_runs_on_any_peripherals():
 
 def test_advance_takes_numpy_integers_and_rejects_floats():
     leg = geometry.default().leg(1)
-    s = LegState(np.zeros(3), np.zeros(3), False)
+    s = LegMechanicalState(np.zeros(3), np.zeros(3), False)
     node = LegNode(leg, initial=s)
     node.advance(np.int64(1_000_000), s)
     with pytest.raises(ValueError, match="t_end_ns"):

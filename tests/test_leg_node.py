@@ -15,7 +15,7 @@ from mrowa.firmware.leg.encoder import COUNTS_PER_RAD
 from mrowa.plant.bench import StandRun
 from mrowa.plant.board import LegNode
 from mrowa.plant.hbridge import HBridgeParams
-from mrowa.plant.mechanics import LegState
+from mrowa.plant.mechanics import LegMechanicalState
 
 LEG = geometry.default().leg(1)
 Q0 = kinematics.ik(LEG, LEG.neutral_foot_mm)
@@ -175,7 +175,7 @@ def test_hold_estop_gains_and_keypoints():
 
 def test_quantum_and_tick_rate_are_independent():
     """A 2 ms quantum runs two 1 kHz interrupts; a 500 Hz loop one per 2 ms."""
-    state = LegState(np.array(Q0), np.zeros(3), False)
+    state = LegMechanicalState(np.array(Q0), np.zeros(3), False)
     node = LegNode(LEG, initial=state)
     node.advance(2_000_000, state)
     assert node.firmware.ticks == 2

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from mrowa.errors import InputError
 from mrowa.plant import model as M
 from mrowa.plant import terrain as T
-from mrowa.plant.mechanics import LegDrive, LegState
+from mrowa.plant.mechanics import LegDrive, LegMechanicalState
 from mrowa.plant.world import GroundTruthLog, InitialPose, World
 
 FLAT = T.flat(10.0, 600.0)
@@ -41,7 +41,7 @@ def test_reset_puts_the_neutral_feet_on_the_ground():
     np.testing.assert_allclose(gt.foot_position_mm[:, 2], r, atol=1e-9)
     np.testing.assert_allclose(gt.body_position_mm, [0.0, 0.0, 100.0 + r], atol=1e-9)
     for s, q in zip(states, w.neutral_q_rad):
-        assert isinstance(s, LegState)
+        assert isinstance(s, LegMechanicalState)
         np.testing.assert_array_equal(s.q_rad, q)
         np.testing.assert_array_equal(s.qd_rad_s, 0.0)
 

@@ -24,7 +24,7 @@ _ALLOWED_IN_ESTOP = (C.Nop, C.TorqueDisable, C.EmergencyStop, C.Reset, C.ClearFa
 
 
 @dataclass
-class LegState:
+class LegMeasurements:
     """What the leg firmware measures, for the status it reports (P6.5)."""
 
     q_cdeg: tuple[int, int, int] = (0, 0, 0)
@@ -72,7 +72,7 @@ class LegEndpoint:
         self.on_command = on_command or (lambda cmd: None)
         self.geometry = geometry
         self.default_watchdog_ms = watchdog_ms
-        self.state = LegState()
+        self.state = LegMeasurements()
         self.power_on()
 
     # ---- lifecycle ----------------------------------------------------------------

@@ -17,7 +17,7 @@ from mrowa.firmware.leg.encoder import COUNTS_PER_RAD
 from mrowa.firmware.leg.spi_slave import SpiSlave
 from mrowa.plant.board import LegNode
 from mrowa.plant.joints import LegJoints
-from mrowa.plant.mechanics import LegState
+from mrowa.plant.mechanics import LegMechanicalState
 
 
 class LegProcess:
@@ -34,7 +34,7 @@ class LegProcess:
         self.frame_len = setup.frame_len
         self._sent_miso = None
         self._flags = 0
-        self._state = LegState(np.zeros(3), np.zeros(3), False)
+        self._state = LegMechanicalState(np.zeros(3), np.zeros(3), False)
         self._t_ns = 0
         self._quantum_ns = setup.scenario.cluster.quantum_ns
         self.joints = LegJoints.from_model(setup.scenario.model)
