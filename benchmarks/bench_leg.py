@@ -7,7 +7,7 @@ import time
 
 from mrowa import geometry
 from mrowa.firmware import kinematics
-from mrowa.firmware.leg.commands import FootTarget, TorqueEnable
+from mrowa.firmware.leg.commands import MoveFoot, SetTorque
 from mrowa.firmware.leg.servo import LegFirmware
 from mrowa.plant.board import LegBoard, LegNode
 from mrowa.plant.mechanics import LegDrive
@@ -23,7 +23,7 @@ FEET = [(100.0, 30.0, -80.0), (100.0, 30.0, -100.0), (100.0, -30.0, -100.0), (10
 def _commands_at(ms: int):
     if ms % 250 == 0:
         x, y, z = FEET[(ms // 250) % len(FEET)]
-        return FootTarget(x, y, z, 240)
+        return MoveFoot(x, y, z, 240)
     return None
 
 
@@ -34,7 +34,7 @@ def _record():
     stand = TestStand(leg, q0_rad=q0)
     state = stand.state()
     node = LegNode(leg, initial=state)
-    node.command(TorqueEnable(True))
+    node.command(SetTorque(True))
     states, drives, pwm = [], [], []
     fw = node.firmware
     for n in range(SIM_MS):
@@ -90,7 +90,7 @@ def run():
 
     def node_run():
         node = LegNode(leg, initial=states[0])
-        node.command(TorqueEnable(True))
+        node.command(SetTorque(True))
         for n in range(SIM_MS):
             cmd = _commands_at(n)
             if cmd:

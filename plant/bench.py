@@ -40,7 +40,7 @@ class StandRun:
     def __init__(self, geom: LegGeometry, q0_rad=None, firmware: LegFirmwareConfig | None = None,
                  board: BoardConfig | None = None, stand: StandParams | None = None,
                  seed: int | str = 0, quantum_ns: int = QUANTUM_NS, torque_on: bool = True):
-        from mrowa.firmware.leg.commands import TorqueEnable
+        from mrowa.firmware.leg.commands import SetTorque
         q0 = q0_rad if q0_rad is not None else ik(geom, geom.neutral_foot_mm)
         board = board or BoardConfig()
         self.stand = TestStand(geom, board.motor, stand, q0)
@@ -50,7 +50,7 @@ class StandRun:
         self.t_ns = 0
         self.trace = Trace()
         if torque_on:
-            self.node.command(TorqueEnable(True))
+            self.node.command(SetTorque(True))
 
     def run(self, ms: float) -> Trace:
         n = round(ms * 1e6 / self.quantum_ns)

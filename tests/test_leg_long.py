@@ -9,7 +9,7 @@ import pytest
 
 from mrowa import geometry
 from mrowa.firmware import kinematics
-from mrowa.firmware.leg.commands import FootTarget
+from mrowa.firmware.leg.commands import MoveFoot
 from mrowa.plant.bench import StandRun
 from mrowa.plant.stand import StandParams
 
@@ -27,7 +27,7 @@ def test_twenty_seconds_of_stepping_on_the_block():
                    stand=StandParams(ground_z_mm=-105.0), seed=11)
     contacts = 0
     for n in range(80):
-        run.node.command(FootTarget(*FEET[n % 4], 240))
+        run.node.command(MoveFoot(*FEET[n % 4], 240))
         tr = run.run(250)
         st = run.node.status()
         assert not any(j.overcurrent for j in st.joints), n

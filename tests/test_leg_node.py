@@ -8,8 +8,8 @@ import pytest
 
 from mrowa import geometry
 from mrowa.firmware import kinematics
-from mrowa.firmware.leg.commands import (CommandRejected, EmergencyStop, FootTarget, Hold,
-                                         JointKeypoint, JointTargets, SetGains, TorqueEnable)
+from mrowa.firmware.leg.commands import (CommandRejected, CutDrives, HoldPosition, JointKeypoint,
+                                         MoveFoot, MoveJoints, SetJointGains, SetTorque)
 from mrowa.firmware.leg.config import LegFirmwareConfig
 from mrowa.firmware.leg.encoder import COUNTS_PER_RAD
 from mrowa.plant.bench import StandRun
@@ -35,7 +35,7 @@ def test_tracks_a_hermite_move_then_holds_still(joint, dq, ms):
     i0 = len(run.trace.t_ms)
     q = list(Q0)
     q[joint] += dq
-    run.node.command(JointTargets(tuple(q), ms))
+    run.node.command(MoveJoints(tuple(q), ms))
     tr = run.run(ms + 1000)
     err = max(abs(tr.seek[i][joint] - tr.position[i][joint]) for i in range(i0, i0 + ms))
     assert err <= TRACK_BOUND_COUNTS
@@ -49,7 +49,7 @@ def test_tracks_a_hermite_move_then_holds_still(joint, dq, ms):
 def test_foot_move_tracks_and_holds():
     run = StandRun(LEG, Q0)
     run.run(100)
-    run.node.command(FootTarget(130.0, 40.0, -80.0, 400))
+    run.node.command(MoveFoot(130.0, 40.0, -80.0, 400))
     tr = run.run(1400)
     for j in range(3):
         assert max(abs(s[j] - p[j]) for s, p in zip(tr.seek, tr.position)) <= TRACK_BOUND_COUNTS
@@ -69,7 +69,7 @@ def test_high_gain_reproduces_the_seeds_jitter_default_cures_it():
         run.run(200)
         q = list(Q0)
         q[0] += 0.5
-        run.node.command(JointTargets(tuple(q), 400))
+        run.node.command(MoveJoints(tuple(q), 400))
         tr = run.run(2000)
         return peak_to_peak(tr, 1, 1000)
     assert hold_after_move(4 * LegFirmwareConfig().gains[1][0]) >= 5
@@ -79,7 +79,7 @@ def test_high_gain_reproduces_the_seeds_jitter_default_cures_it():
 def test_target_beyond_range_never_drives_outward_past_the_limit():
     hi = LEG.joint_ranges_rad[1][1]
     run = StandRun(LEG, Q0)
-    res = run.node.command(JointTargets((Q0[0], hi + math.radians(30), Q0[2]), 300))
+    res = run.node.command(MoveJoints((Q0[0], hi + math.radians(30), Q0[2]), 300))
     assert res.clamped == (False, True, False)
     tr = run.run(1200)
     fw = run.node.firmware
@@ -111,7 +111,7 @@ def test_stalled_joint_trips_overcurrent_and_never_exceeds_the_bound():
     run.run(50)
     q = list(Q0)
     q[1] += 0.5
-    run.node.command(JointTargets(tuple(q), 200))
+    run.node.command(MoveJoints(tuple(q), 200))
     tr = run.run(800)
     peak = HBridgeParams().peak_current_a
     assert max(abs(c[1]) for c in tr.current) <= peak
@@ -121,22 +121,22 @@ def test_stalled_joint_trips_overcurrent_and_never_exceeds_the_bound():
     assert trip < 650          # tripped within ~0.5 s of stalling (the 0.5 s thermal filter)
     assert all(abs(c[1]) < 1e-9 for c in tr.current[trip + 5:])   # and the drive stays cut
     # re-enabling clears the trip and holds where the joint is
-    run.node.command(TorqueEnable(True))
+    run.node.command(SetTorque(True))
     assert not run.node.status().joints[1].overcurrent
 
 
 def test_unreachable_foot_target_is_rejected_and_the_previous_stays():
     run = StandRun(LEG, Q0)
-    run.node.command(FootTarget(120.0, 0.0, -90.0, 300))
+    run.node.command(MoveFoot(120.0, 0.0, -90.0, 300))
     before = [m.end_position for m in run.node.firmware.motion]
     with pytest.raises(kinematics.UnreachableError):
-        run.node.command(FootTarget(400.0, 0.0, 0.0, 300))
+        run.node.command(MoveFoot(400.0, 0.0, 0.0, 300))
     with pytest.raises(kinematics.JointRangeError):
-        run.node.command(FootTarget(100.0, 0.0, 60.0, 300))     # reachable, q2 out of range
+        run.node.command(MoveFoot(100.0, 0.0, 60.0, 300))       # reachable, q2 out of range
     with pytest.raises(CommandRejected, match="move_time_ms"):
-        run.node.command(FootTarget(100.0, 0.0, -100.0, -5))
+        run.node.command(MoveFoot(100.0, 0.0, -100.0, -5))
     with pytest.raises(CommandRejected, match="z_mm"):
-        run.node.command(FootTarget(100.0, 0.0, float("nan"), 100))
+        run.node.command(MoveFoot(100.0, 0.0, float("nan"), 100))
     assert [m.end_position for m in run.node.firmware.motion] == before
     run.run(800)
     assert np.allclose(kinematics.fk(LEG, run.state.q_rad), (120.0, 0.0, -90.0), atol=1.5)
@@ -144,27 +144,27 @@ def test_unreachable_foot_target_is_rejected_and_the_previous_stays():
 
 def test_hold_estop_gains_and_keypoints():
     run = StandRun(LEG, Q0)
-    run.node.command(JointTargets((Q0[0] + 0.8, Q0[1], Q0[2]), 400))
+    run.node.command(MoveJoints((Q0[0] + 0.8, Q0[1], Q0[2]), 400))
     run.run(150)
-    run.node.command(Hold())
+    run.node.command(HoldPosition())
     at = run.node.status().joints[0].q_rad
     run.run(300)
     assert abs(run.node.status().joints[0].q_rad - at) < math.radians(3)   # stopped short
     assert not run.node.status().joints[0].moving
-    run.node.command(EmergencyStop())
+    run.node.command(CutDrives())
     st = run.node.status()
     assert st.emergency_stop and not any(j.torque_on for j in st.joints)
     with pytest.raises(CommandRejected, match="emergency stop"):
-        run.node.command(JointTargets(Q0, 100))
+        run.node.command(MoveJoints(Q0, 100))
     run.run(10)
     assert all(c == 0.0 for c in run.node.board.current_a)
-    run.node.command(TorqueEnable(True))
+    run.node.command(SetTorque(True))
     assert not run.node.status().emergency_stop
     with pytest.raises(CommandRejected, match="gains"):
-        run.node.command(SetGains(1, -1, 0, 0))
+        run.node.command(SetJointGains(1, -1, 0, 0))
     with pytest.raises(CommandRejected, match="joint"):
-        run.node.command(SetGains(4, 1, 0, 0))
-    run.node.command(SetGains(1, 4096, 1024, 2))
+        run.node.command(SetJointGains(4, 1, 0, 0))
+    run.node.command(SetJointGains(1, 4096, 1024, 2))
     assert run.node.firmware.pd[0].kp_q8 == 4096
     r = run.node.command(JointKeypoint(1, 200.0, Q0[0] + 0.2, 0.0, 0.5))
     assert r.queued
@@ -188,7 +188,7 @@ def test_quantum_and_tick_rate_are_independent():
         node.advance(2_500_000, state)
     # a 500 Hz loop still tracks on the stand
     run = StandRun(LEG, Q0, LegFirmwareConfig(tick_hz=500), quantum_ns=2_000_000)
-    run.node.command(JointTargets((Q0[0] + 0.5, Q0[1], Q0[2]), 400))
+    run.node.command(MoveJoints((Q0[0] + 0.5, Q0[1], Q0[2]), 400))
     tr = run.run(1000)
     assert abs(run.state.q_rad[0] - (Q0[0] + 0.5)) < math.radians(1)
 
@@ -196,7 +196,7 @@ def test_quantum_and_tick_rate_are_independent():
 def test_same_seed_same_run_other_seed_other_noise():
     def go(seed):
         run = StandRun(LEG, Q0, seed=seed)
-        run.node.command(FootTarget(110.0, 20.0, -95.0, 200))
+        run.node.command(MoveFoot(110.0, 20.0, -95.0, 200))
         run.run(300)
         return run.trace.position, [run.node.firmware.atd[:] for _ in range(1)], run.state.q_rad.tolist()
     a, b = go(3), go(3)

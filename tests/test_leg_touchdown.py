@@ -8,7 +8,7 @@ import pytest
 from mrowa import geometry
 from mrowa.firmware import kinematics
 from mrowa.firmware.leg import servo
-from mrowa.firmware.leg.commands import FootTarget
+from mrowa.firmware.leg.commands import MoveFoot
 from mrowa.firmware.leg.encoder import COUNTS_PER_RAD
 from mrowa.plant.bench import StandRun
 from mrowa.plant.stand import StandParams
@@ -25,7 +25,7 @@ def foot_z(counts) -> float:
 def landed(target_z_mm: float, ms: int = 300):
     run = StandRun(LEG, Q0, stand=StandParams(ground_z_mm=GROUND_Z_MM))
     run.run(100)
-    run.node.command(FootTarget(100.0, 0.0, target_z_mm, ms))
+    run.node.command(MoveFoot(100.0, 0.0, target_z_mm, ms))
     run.run(ms + 400)
     return run
 
@@ -55,13 +55,13 @@ def test_a_standing_foot_is_held_at_its_floor_and_lift_off_ends_it():
     run = landed(-130.0)
     fw = run.node.firmware
     touch = fw._touch_z_mm
-    run.node.command(FootTarget(100.0, 5.0, -120.0, 200))        # accepted, but held up
+    run.node.command(MoveFoot(100.0, 5.0, -120.0, 200))          # accepted, but held up
     run.run(400)
     assert fw._touch_z_mm == touch
     assert foot_z(fw.seek) == pytest.approx(touch, abs=0.3)
     assert np.allclose(kinematics.fk(LEG, [c / COUNTS_PER_RAD for c in fw.seek])[:2],
                        (100.0, 5.0), atol=0.3)
-    run.node.command(FootTarget(100.0, 0.0, -95.0, 300))         # lift off
+    run.node.command(MoveFoot(100.0, 0.0, -95.0, 300))           # lift off
     run.run(500)
     assert not run.node.status().foot_contact and fw._touch_z_mm is None
     assert foot_z(fw.seek) == pytest.approx(-95.0, abs=0.3)
@@ -76,7 +76,7 @@ def test_a_landing_aimed_at_the_ground_is_left_alone():
 
 def _stream(run, z_of_k, n=20):
     for k in range(n):                                           # every 20 ms, 40 ms moves
-        run.node.command(FootTarget(100.0, 0.0, z_of_k(k), 40))
+        run.node.command(MoveFoot(100.0, 0.0, z_of_k(k), 40))
         run.run(20)
 
 
@@ -94,7 +94,7 @@ def test_a_stream_going_down_sinks_the_floor_at_the_sink_rate():
     st = run.node.status()            # the stand's block does not give (a body would rise)
     assert st.foot_contact and not any(j.overcurrent for j in st.joints)
     floor = fw._touch_z_mm
-    run.node.command(FootTarget(100.0, 0.0, floor + 2.0, 40))    # up: taken as sent
+    run.node.command(MoveFoot(100.0, 0.0, floor + 2.0, 40))      # up: taken as sent
     run.run(100)
     assert foot_z(fw.seek) == pytest.approx(floor + 2.0, abs=0.3)
 

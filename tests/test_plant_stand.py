@@ -8,7 +8,7 @@ import pytest
 
 from mrowa import geometry
 from mrowa.firmware import kinematics
-from mrowa.firmware.leg.commands import FootTarget
+from mrowa.firmware.leg.commands import MoveFoot
 from mrowa.plant.bench import StandRun
 from mrowa.plant.board import BoardConfig
 from mrowa.plant.mechanics import LegDrive
@@ -77,7 +77,7 @@ def test_contact_toggles_the_foot_switch():
     run = StandRun(LEG, Q0, stand=p)
     run.run(200)
     assert not run.state.foot_contact and not run.node.status().foot_contact
-    run.node.command(FootTarget(100.0, 0.0, -105.2, 300))   # foot bottom 0.2 mm into the block
+    run.node.command(MoveFoot(100.0, 0.0, -105.2, 300))     # foot bottom 0.2 mm into the block
     tr = run.run(500)
     assert run.stand.contact_force_n > p.switch_force_n
     st = run.node.status()
@@ -85,7 +85,7 @@ def test_contact_toggles_the_foot_switch():
     first = tr.contact.index(True)
     # the switch chattered for 2 ms; the debounced state changed once
     assert sum(a != b for a, b in zip(tr.contact, tr.contact[1:])) == 1
-    run.node.command(FootTarget(100.0, 0.0, -100.0, 300))
+    run.node.command(MoveFoot(100.0, 0.0, -100.0, 300))
     tr = run.run(500)
     assert not run.node.status().foot_contact
     assert first > 200                                      # only once the foot got there
@@ -94,7 +94,7 @@ def test_contact_toggles_the_foot_switch():
 def test_stand_is_deterministic():
     def go():
         run = StandRun(LEG, Q0, seed=7)
-        run.node.command(FootTarget(120.0, 20.0, -90.0, 300))
+        run.node.command(MoveFoot(120.0, 20.0, -90.0, 300))
         tr = run.run(400)
         return tr.position, tr.current, run.state.q_rad.tolist()
     assert go() == go()

@@ -1,6 +1,11 @@
 """The leg node's command interface: what the protocol endpoint (firmware/protocol)
 hands the firmware, and the status it reads back. Plain frozen dataclasses.
 
+These are the servo firmware's own requests, named for what the servo does (MoveFoot,
+SetTorque, CutDrives, ...): the wire's commands (firmware/protocol/commands.py, named as
+docs/protocol.md names them: FOOT_TARGET, TORQUE_ENABLE, ...) differ in units and rules,
+and firmware/leg/spi_slave.py translates one into the other.
+
 Rejections are typed and leave the previous command in force:
 - an unreachable foot target raises the kinematics error (firmware/kinematics.py:
   UnreachableError or JointRangeError);
@@ -26,7 +31,7 @@ class CommandRejected(ValueError):
 
 
 @dataclass(frozen=True)
-class FootTarget:
+class MoveFoot:
     """Move the foot to (x, y, z) mm in the leg frame O_i in `move_time_ms`."""
     x_mm: float
     y_mm: float
@@ -35,13 +40,13 @@ class FootTarget:
 
 
 @dataclass(frozen=True)
-class JointTargets:
+class MoveJoints:
     """Move the three joints (rad, the seed's DH convention) in `move_time_ms`."""
     q_rad: tuple[float, float, float]
     move_time_ms: float
 
     @classmethod
-    def from_deg(cls, q_deg, move_time_ms: float) -> "JointTargets":
+    def from_deg(cls, q_deg, move_time_ms: float) -> "MoveJoints":
         return cls(tuple(math.radians(v) for v in q_deg), move_time_ms)
 
 
@@ -56,7 +61,7 @@ class JointKeypoint:
 
 
 @dataclass(frozen=True)
-class TorqueEnable:
+class SetTorque:
     """Torque on or off for the joints selected (all by default). On clears a latched
     overcurrent trip or emergency stop and holds where the joint is."""
     on: bool
@@ -64,7 +69,7 @@ class TorqueEnable:
 
 
 @dataclass(frozen=True)
-class SetGains:
+class SetJointGains:
     """PD gains for one joint (1..3): 8.8 fixed point, deadband in encoder counts."""
     joint: int
     kp_q8: int
@@ -73,13 +78,14 @@ class SetGains:
 
 
 @dataclass(frozen=True)
-class Hold:
+class HoldPosition:
     """Stop where you are: drop every queued move, hold the measured position."""
 
 
 @dataclass(frozen=True)
-class EmergencyStop:
-    """Cut every drive at once and latch; only TorqueEnable(on=True) releases it."""
+class CutDrives:
+    """The servo's emergency stop: cut every drive at once and latch; only
+    SetTorque(on=True) releases it (spi_slave releases it on the wire's RESET too)."""
 
 
 @dataclass(frozen=True)

@@ -16,9 +16,9 @@ from mrowa.firmware import kinematics
 from mrowa.firmware.kinematics import LegGeometry
 
 from . import pwm
-from .commands import (MAX_MOVE_TIME_MS, CommandRejected, CommandResult, EmergencyStop,
-                       FootTarget, Hold, JointKeypoint, JointStatus, JointTargets, LegStatus,
-                       SetGains, TorqueEnable)
+from .commands import (MAX_MOVE_TIME_MS, CommandRejected, CommandResult, CutDrives,
+                       HoldPosition, JointKeypoint, JointStatus, LegStatus, MoveFoot, MoveJoints,
+                       SetJointGains, SetTorque)
 from .config import LegFirmwareConfig
 from .encoder import COUNTS_PER_RAD, signed_position
 from .footswitch import Debounce
@@ -202,19 +202,19 @@ class LegFirmware:
 
     # ---- commands -----------------------------------------------------------------
     def command(self, cmd) -> CommandResult:
-        if isinstance(cmd, FootTarget):
+        if isinstance(cmd, MoveFoot):
             return self.foot_target(cmd.x_mm, cmd.y_mm, cmd.z_mm, cmd.move_time_ms)
-        if isinstance(cmd, JointTargets):
+        if isinstance(cmd, MoveJoints):
             return self.joint_targets(cmd.q_rad, cmd.move_time_ms)
         if isinstance(cmd, JointKeypoint):
             return self.queue_keypoint(cmd)
-        if isinstance(cmd, TorqueEnable):
+        if isinstance(cmd, SetTorque):
             return self.torque(cmd.on, cmd.joints)
-        if isinstance(cmd, SetGains):
+        if isinstance(cmd, SetJointGains):
             return self.set_gains(cmd.joint, cmd.kp_q8, cmd.kd_q8, cmd.deadband_counts)
-        if isinstance(cmd, Hold):
+        if isinstance(cmd, HoldPosition):
             return self.hold()
-        if isinstance(cmd, EmergencyStop):
+        if isinstance(cmd, CutDrives):
             return self.emergency_stop()
         raise CommandRejected("command", f"unknown command {type(cmd).__name__}")
 

@@ -28,28 +28,28 @@ class SpiSlave:
         fw = self.node
         try:
             if isinstance(cmd, C.FootTarget):
-                fw.command(L.FootTarget(cmd.x_mm, cmd.y_mm, cmd.z_mm, cmd.move_ms))
+                fw.command(L.MoveFoot(cmd.x_mm, cmd.y_mm, cmd.z_mm, cmd.move_ms))
             elif isinstance(cmd, C.JointTargets):
-                fw.command(L.JointTargets.from_deg((cmd.q1_deg, cmd.q2_deg, cmd.q3_deg), cmd.move_ms))
+                fw.command(L.MoveJoints.from_deg((cmd.q1_deg, cmd.q2_deg, cmd.q3_deg), cmd.move_ms))
             elif isinstance(cmd, C.TorqueEnable):
-                fw.command(L.TorqueEnable(True))
+                fw.command(L.SetTorque(True))
             elif isinstance(cmd, C.TorqueDisable):
-                fw.command(L.TorqueEnable(False))
+                fw.command(L.SetTorque(False))
             elif isinstance(cmd, C.Reset):
-                fw.command(L.TorqueEnable(False))
+                fw.command(L.SetTorque(False))
                 # P5.9: RESET releases the emergency stop; the firmware's own latch (which
                 # only a torque-on releases) would otherwise drop a target sent before the
                 # next TORQUE_ENABLE (P5.5)
                 fw.firmware.estop = False
             elif isinstance(cmd, C.EmergencyStop):
-                fw.command(L.EmergencyStop())
+                fw.command(L.CutDrives())
             elif isinstance(cmd, (C.Hold, C.WatchdogTimeout)):
-                fw.command(L.Hold())
+                fw.command(L.HoldPosition())
             elif isinstance(cmd, C.SetGains):
                 for j in range(3):
                     if cmd.joints >> j & 1:
                         pd = fw.firmware.pd[j]
-                        fw.command(L.SetGains(j + 1, int(round(cmd.kp * 256)),
+                        fw.command(L.SetJointGains(j + 1, int(round(cmd.kp * 256)),
                                               int(round(cmd.kd * 256)), pd.deadband_counts))
             # Nop, ClearFaults, SetWatchdog: the endpoint's own business
         except (L.CommandRejected, kinematics.KinematicsError, ValueError):

@@ -11,7 +11,7 @@ from mrowa.commands.common import (add_json, bounded, finite_float, format_table
                                    output_file, positive_int, print_json, seed_value)
 from mrowa.errors import InputError
 from mrowa.firmware import kinematics
-from mrowa.firmware.leg.commands import MAX_MOVE_TIME_MS, FootTarget, JointTargets
+from mrowa.firmware.leg.commands import MAX_MOVE_TIME_MS, MoveFoot, MoveJoints
 from mrowa.firmware.leg.encoder import COUNTS_PER_RAD
 
 
@@ -105,14 +105,14 @@ def _stand_test(args) -> int:
             raise InputError(f"argument --move DEG: {e}") from None
         q = list(q0)
         q[joint - 1] = math.radians(deg)
-        cmd = JointTargets(tuple(q), args.time)
+        cmd = MoveJoints(tuple(q), args.time)
         moved = [joint - 1]
     else:
         try:
             kinematics.ik(leg, args.foot)
         except kinematics.KinematicsError as e:
             raise InputError(f"argument --foot: {e}") from None
-        cmd = FootTarget(*args.foot, args.time)
+        cmd = MoveFoot(*args.foot, args.time)
         moved = [0, 1, 2]
     from mrowa.firmware.leg.config import LegFirmwareConfig
     from mrowa.plant.stand import StandParams
