@@ -116,7 +116,8 @@ def _parse_params(kind: str, t: dict, w: Where) -> dict[str, Any]:
     if kind == "gilbert_elliott":
         p = {"p_good_to_bad": _prob(t, "p_good_to_bad", w),
              "p_bad_to_good": _prob(t, "p_bad_to_good", w),
-             "ber_good": _prob(t, "ber_good", w, 0.0), "ber_bad": _prob(t, "ber_bad", w, 0.5)}
+             "ber_good": _prob(t, "ber_good", w, GilbertElliottParams.ber_good),
+             "ber_bad": _prob(t, "ber_bad", w, GilbertElliottParams.ber_bad)}
         for k in ("p_good_to_bad", "p_bad_to_good"):
             if p[k] == 0.0:
                 raise (w / k).error("must be > 0 (a state that is never left)")
@@ -188,14 +189,38 @@ class Ber(Injector):
         return ((lambda data: _flip(data, hits)) if hits.any() else None), n, cs
 
 
+@dataclass(frozen=True)
+class GilbertElliottParams:
+    """The Gilbert–Elliott channel: a good and a bad state, one Markov step per bit, each
+    bit in error at its state's BER. One definition for the bus's injector below (one
+    stream, its state kept across frames, starting good) and the CRC experiments
+    (tools/experiments/channels.py: each frame alone, starting in the stationary state)."""
+
+    p_good_to_bad: float
+    p_bad_to_good: float
+    ber_good: float = 0.0
+    ber_bad: float = 0.5
+
+    @property
+    def pi_bad(self) -> float:
+        """The stationary probability of the bad state."""
+        return self.p_good_to_bad / (self.p_good_to_bad + self.p_bad_to_good)
+
+    @property
+    def mean_ber(self) -> float:
+        return self.pi_bad * self.ber_bad + (1 - self.pi_bad) * self.ber_good
+
+
 class GilbertElliott(Injector):
-    """Two-state Markov channel, one step per bit, memory kept across frames. Sojourns
-    are drawn as geometric lengths (mean 1/p_good_to_bad good, 1/p_bad_to_good bad)."""
+    """The bus's Gilbert–Elliott injector (GilbertElliottParams), memory kept across
+    frames. Sojourns are drawn as geometric lengths (mean 1/p_good_to_bad good,
+    1/p_bad_to_good bad)."""
 
     def __init__(self, spec, rng):
         super().__init__(spec, rng)
+        self.ch = GilbertElliottParams(**self.p)
         self.bad = False
-        self.left = int(rng.geometric(self.p["p_good_to_bad"]))
+        self.left = int(rng.geometric(self.ch.p_good_to_bad))
 
     def states(self, nbits: int) -> np.ndarray:
         out = np.empty(nbits, dtype=bool)
@@ -204,7 +229,7 @@ class GilbertElliott(Injector):
             if self.left == 0:
                 self.bad = not self.bad
                 self.left = int(self.rng.geometric(
-                    self.p["p_bad_to_good"] if self.bad else self.p["p_good_to_bad"]))
+                    self.ch.p_bad_to_good if self.bad else self.ch.p_good_to_bad))
             k = min(self.left, nbits - pos)
             out[pos:pos + k] = self.bad
             pos += k
@@ -215,7 +240,7 @@ class GilbertElliott(Injector):
         if not n:
             return None, n, cs
         bad = self.states(n * 8)
-        rate = np.where(bad, self.p["ber_bad"], self.p["ber_good"])
+        rate = np.where(bad, self.ch.ber_bad, self.ch.ber_good)
         hits = self.rng.random(len(bad)) < rate
         return ((lambda data: _flip(data, hits)) if hits.any() else None), n, cs
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from mrowa.bus.faults import GilbertElliottParams
 from mrowa.firmware.protocol.crc import CATALOGUE, Crc
 from mrowa.tools.experiments import channels, montecarlo as mc
 from mrowa.tools.experiments.crc_experiment import crc_point
@@ -34,7 +35,7 @@ def test_engine_matches_codec_bit_for_bit(spec):
     eng = mc.Engine(spec.name, mc.PROTOCOL_DATA_BITS)
     errs = np.concatenate([channels.bsc_packed(rng, 600, eng.n, 0.02),
                            channels.bsc_packed(rng, 300, eng.n, 0.5),
-                           channels.ge_packed(rng, 300, eng.n, channels.GilbertElliott(0.01, 0.2)),
+                           channels.ge_packed(rng, 300, eng.n, GilbertElliottParams(0.01, 0.2)),
                            _undetectable_patterns(eng, 50, rng)])
     v, mismatches = mc.bit_for_bit(spec.name, mc.PROTOCOL_DATA_BITS, errs, rng)
     assert mismatches == []

@@ -2,49 +2,29 @@
 
 Patterns cover the transmitted bits only (data + CRC field), in wire order. Each frame is
 independent; a Gilbert–Elliott frame starts in the stationary state, which is the
-per-frame marginal of bus/faults.py's channel (that one keeps its state across frames).
+per-frame marginal of the bus's injector (bus/faults.py, the same channel,
+GilbertElliottParams, whose injector keeps its state across frames).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from mrowa.bus.faults import GilbertElliottParams
 from mrowa.errors import InputError
 
 
-@dataclass(frozen=True)
-class GilbertElliott:
-    """Per-bit two-state Markov channel (bus/faults.py's parameters)."""
-
-    p_good_to_bad: float
-    p_bad_to_good: float
-    ber_good: float = 0.0
-    ber_bad: float = 0.5
-
-    def __post_init__(self):
-        for k in ("p_good_to_bad", "p_bad_to_good", "ber_good", "ber_bad"):
-            v = getattr(self, k)
-            if not 0.0 <= v <= 1.0:
-                raise InputError(f"--{k.replace('_', '-')} must be in [0, 1], got {v}")
-        for k in ("p_good_to_bad", "p_bad_to_good"):
-            if getattr(self, k) == 0.0:
-                raise InputError(f"--{k.replace('_', '-')} must be > 0 (a state never left)")
-
-    @property
-    def pi_bad(self) -> float:
-        return self.p_good_to_bad / (self.p_good_to_bad + self.p_bad_to_good)
-
-    @property
-    def mean_ber(self) -> float:
-        return self.pi_bad * self.ber_bad + (1 - self.pi_bad) * self.ber_good
-
-    def as_fault(self) -> dict:
-        """The `[[bus.faults]]` table for a cluster run."""
-        return {"kind": "gilbert_elliott", "p_good_to_bad": self.p_good_to_bad,
-                "p_bad_to_good": self.p_bad_to_good, "ber_good": self.ber_good,
-                "ber_bad": self.ber_bad}
+def ge_channel(**params: float) -> GilbertElliottParams:
+    """The channel of an experiment point's `ge` table, its values checked."""
+    ch = GilbertElliottParams(**params)
+    for k in ("p_good_to_bad", "p_bad_to_good", "ber_good", "ber_bad"):
+        v = getattr(ch, k)
+        if not 0.0 <= v <= 1.0:
+            raise InputError(f"--{k.replace('_', '-')} must be in [0, 1], got {v}")
+    for k in ("p_good_to_bad", "p_bad_to_good"):
+        if getattr(ch, k) == 0.0:
+            raise InputError(f"--{k.replace('_', '-')} must be > 0 (a state never left)")
+    return ch
 
 
 def bsc_sparse(rng: np.random.Generator, frames: int, n: int, p: float
@@ -85,8 +65,10 @@ def bsc_packed(rng: np.random.Generator, frames: int, n: int, p: float) -> np.nd
     return np.packbits(rng.random((frames, n)) < p, axis=1)
 
 
-def ge_packed(rng: np.random.Generator, frames: int, n: int, ch: GilbertElliott) -> np.ndarray:
-    """Packed Gilbert–Elliott error patterns, one Markov step per bit."""
+def ge_packed(rng: np.random.Generator, frames: int, n: int, ch: GilbertElliottParams
+              ) -> np.ndarray:
+    """Packed Gilbert–Elliott error patterns, one Markov step per bit, each frame from the
+    stationary state."""
     bad = rng.random(frames) < ch.pi_bad
     hits = np.empty((frames, n), dtype=bool)
     for j in range(n):
@@ -96,7 +78,7 @@ def ge_packed(rng: np.random.Generator, frames: int, n: int, ch: GilbertElliott)
     return np.packbits(hits, axis=1)
 
 
-def exact_markov_pud(cols: np.ndarray, width: int, channel: GilbertElliott | float
+def exact_markov_pud(cols: np.ndarray, width: int, channel: GilbertElliottParams | float
                      ) -> float | None:
     """Exact P_ud on a BSC (a float BER) or a Gilbert–Elliott channel by dynamic
     programming over (channel state, syndrome): 2 x 2^r probabilities stepped bit by bit.
@@ -104,7 +86,7 @@ def exact_markov_pud(cols: np.ndarray, width: int, channel: GilbertElliott | flo
     a difference of two numbers near 1. None above r = 20 (2^r states too many)."""
     if width > 20:
         return None
-    if isinstance(channel, GilbertElliott):
+    if isinstance(channel, GilbertElliottParams):
         eps = np.array([channel.ber_good, channel.ber_bad])
         T = np.array([[1 - channel.p_good_to_bad, channel.p_good_to_bad],
                       [channel.p_bad_to_good, 1 - channel.p_bad_to_good]])

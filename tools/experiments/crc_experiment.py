@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from mrowa.bus.faults import seed_for
+from mrowa.bus.faults import GilbertElliottParams, seed_for
 from mrowa.errors import InputError
 from mrowa.firmware.protocol.crc import generator, lookup
 from mrowa.tools.experiments import channels, montecarlo, stratified
@@ -45,9 +45,9 @@ def hamming_distance(crc_name: str, data_bits: int, slow: bool = False) -> int |
     return w.hd if w is not None else searched_hd(crc_name, data_bits)
 
 
-def channel_of(params: dict) -> channels.GilbertElliott | float:
+def channel_of(params: dict) -> GilbertElliottParams | float:
     if params.get("channel", "bsc") == "ge":
-        return channels.GilbertElliott(**params["ge"])
+        return channels.ge_channel(**params["ge"])
     return float(params["ber"])
 
 
@@ -55,7 +55,7 @@ def exact_for(crc_name: str, data_bits: int, ch, slow: bool = False
               ) -> tuple[float | None, str]:
     """Exact P_ud and how it was obtained."""
     spec = lookup(crc_name)
-    if isinstance(ch, channels.GilbertElliott):
+    if isinstance(ch, GilbertElliottParams):
         cols = wire_columns(spec, data_bits // 8) if data_bits % 8 == 0 else None
         if cols is None:
             return None, "GE needs whole bytes"
@@ -74,7 +74,7 @@ def crc_point(params: dict) -> dict[str, Any]:
     name, k = params["crc"], int(params["data_bits"])
     spec = lookup(name)
     ch = channel_of(params)
-    ber = ch.mean_ber if isinstance(ch, channels.GilbertElliott) else ch
+    ber = ch.mean_ber if isinstance(ch, GilbertElliottParams) else ch
     slow = bool(params.get("slow_exact", False))
     exact, method = exact_for(name, k, ch, slow)
     w = weight_distribution(name, k, slow)
@@ -85,18 +85,18 @@ def crc_point(params: dict) -> dict[str, Any]:
         "first_weights": [[wt, a] for wt, a in w.first_nonzero(3)] if w else None,
         "z": None,
     }
-    if isinstance(ch, channels.GilbertElliott):
+    if isinstance(ch, GilbertElliottParams):
         row["ge"] = params["ge"]
     if params.get("exact_only"):
         return row
     seed = int(params.get("seed", 0))
-    chan = json.dumps(params["ge"], sort_keys=True) if isinstance(ch, channels.GilbertElliott) \
+    chan = json.dumps(params["ge"], sort_keys=True) if isinstance(ch, GilbertElliottParams) \
         else repr(ber)
     user = f"experiment.crc/{spec.name}/{k}/{params.get('channel', 'bsc')}/{chan}"
     eng = montecarlo.Engine(name, k)
     frames = int(params["frames"])
     rng = np.random.default_rng(seed_for(seed, user + "/vector"))
-    cnt = eng.run_ge(rng, frames, ch) if isinstance(ch, channels.GilbertElliott) \
+    cnt = eng.run_ge(rng, frames, ch) if isinstance(ch, GilbertElliottParams) \
         else eng.run_bsc(rng, frames, ch)
     lo, hi = wilson(cnt.undetected, cnt.frames)
     row.update(frames=cnt.frames, undetected=cnt.undetected, corrupted=cnt.corrupted,
@@ -106,7 +106,7 @@ def crc_point(params: dict) -> dict[str, Any]:
     m = int(params.get("codec_frames", 0))
     if m:
         rng = np.random.default_rng(seed_for(seed, user + "/codec"))
-        errs = channels.ge_packed(rng, m, eng.n, ch) if isinstance(ch, channels.GilbertElliott) \
+        errs = channels.ge_packed(rng, m, eng.n, ch) if isinstance(ch, GilbertElliottParams) \
             else channels.bsc_packed(rng, m, eng.n, ch)
         v, mismatches = montecarlo.bit_for_bit(name, k, errs, rng)
         und = int((v.corrupted & v.crc_passed).sum())
@@ -117,7 +117,7 @@ def crc_point(params: dict) -> dict[str, Any]:
                         "rate": und / m, "ci_low": clo, "ci_high": chi,
                         "bit_for_bit_mismatches": len(mismatches)}
     s = int(params.get("strat_samples", 0))
-    if s and not isinstance(ch, channels.GilbertElliott) and 0.0 < ch < 1.0:
+    if s and not isinstance(ch, GilbertElliottParams) and 0.0 < ch < 1.0:
         rng = np.random.default_rng(seed_for(seed, user + "/stratified"))
         # strata below the HD are zero by theorem; the HD comes from the independent
         # search, not from the weights the estimate is then compared with

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mrowa.bus.faults import GilbertElliottParams
 from mrowa.firmware.protocol import codec as codec_mod
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.crc import Crc, lookup
@@ -154,7 +155,7 @@ class Engine:
             left -= m
         return total
 
-    def run_ge(self, rng: np.random.Generator, frames: int, ch: channels.GilbertElliott
+    def run_ge(self, rng: np.random.Generator, frames: int, ch: GilbertElliottParams
                ) -> Count:
         total = Count()
         left = frames
