@@ -407,7 +407,6 @@ def unpack_advance_master(data: bytes) -> AdvanceMaster:
     return AdvanceMaster(t_end, frames, _unpack_uart(data, off, "ADVANCE_MASTER"))
 
 
-MASTER_STANDING, MASTER_WALKING, MASTER_HALTED, MASTER_DONE = 0, 1, 2, 3
 _DONE_M = struct.Struct("<BB3d3dqBB")  # state, failed_leg, commanded x/y/heading, attitude
                                        # roll/pitch/yaw, idle_until_ns, n_verdicts, n_xfers
 _NO_ATTITUDE = (math.nan, math.nan, math.nan)       # on the wire: no estimate
@@ -415,7 +414,7 @@ _NO_ATTITUDE = (math.nan, math.nan, math.nan)       # on the wire: no estimate
 
 @dataclass
 class DoneMaster:
-    state: int
+    state: int                                      # a MasterState (host_messages.py)
     failed_leg: int                                 # 0: none
     commanded: tuple[float, float, float]           # body x mm, y mm, heading rad (gait model)
     verdicts: list[bool]                            # per MISO frame delivered: accepted?

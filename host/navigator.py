@@ -43,7 +43,6 @@ from mrowa.host.mapper import HeightMap
 
 STRIKE_RISE_MM = 10.0
 STRIKE_TRAVEL = 0.6
-WALKING, HALTED = 1, 2         # telemetry state (H4)
 F_TORQUE = 0x01                 # a leg's status flag: its start-up is done
 
 
@@ -139,11 +138,12 @@ class Navigator:
             return
         self.fresh = False
         tel = self.tel
-        if tel.flags & M.F_ESTOP or tel.state == HALTED:
+        if tel.flags & M.F_ESTOP or tel.state == M.MasterState.HALTED:
             self._end(tel.t_ms, "stopped")
             return
         if self.state == "waiting":
-            if not all(g.flags & F_TORQUE for g in tel.legs) or tel.state == WALKING:
+            if not all(g.flags & F_TORQUE for g in tel.legs) \
+                    or tel.state == M.MasterState.WALKING:
                 return                          # still starting up, or busy
             self.state = "walking"
             self.heading = self.pose[2]         # kept: the robot walks without turning
@@ -151,11 +151,11 @@ class Navigator:
         if self.phase == "sent":
             if tel.last_seq != self.sent_seq:
                 return
-            if tel.state == WALKING:
+            if tel.state == M.MasterState.WALKING:
                 self.phase = "walking"
             elif tel.t_ms - self.sent_ms > 1000:    # taken, and nothing to walk
                 self.phase = "idle"
-        elif self.phase == "walking" and tel.state != WALKING:
+        elif self.phase == "walking" and tel.state != M.MasterState.WALKING:
             self.phase = "idle"
         if self.phase == "idle":
             self._next_chunk(tel.t_ms, client)

@@ -39,7 +39,8 @@ class BackToBack:
                 self.link.on_rx(data)
             self.cut = False
             self.planner.update(self.t)
-            state = 1 if self.planner.active is not None else 0
+            state = M.MasterState.WALKING if self.planner.active is not None \
+                else M.MasterState.STANDING
             self.link.tick(self.t, state, {}, self.planner)
             self.host.receive(self.t, self.link.take_tx())
             self.t += TICK

@@ -181,7 +181,7 @@ def test_slopes_the_robot_climbs_pass_and_a_steep_one_does_not():
 
 # -- the navigator ---------------------------------------------------------------
 
-def telemetry(t_ms, state=0, pose=(0.0, 0.0), last_seq=0):
+def telemetry(t_ms, state=M.MasterState.STANDING, pose=(0.0, 0.0), last_seq=0):
     legs = tuple(M.LegTelemetry(0x01 | 0x04, 3, (0, 0, 0), 0, 0, 0) for _ in range(6))
     return M.Telemetry(t_ms, state, M.F_POSE_OK, last_seq, 0, 0, 0, 0, (pose[0], pose[1], 100.0),
                        (0.0, 0.0, 0.0), legs)
@@ -204,7 +204,7 @@ def test_a_foot_that_lands_high_and_short_is_a_strike_and_stops_the_walk():
     nav.on_message(M.TouchdownEvent(50, 1, True, (-160.0, 140.0, 9.0), 0))
     nav.on_message(M.TouchdownEvent(900, 1, True, (-160.0, 145.0, 37.0), 1))
     assert list(nav.strikes) == [(math.floor(-160.0 / 20), math.floor((145.0 + 19.0) / 20))]
-    nav.on_message(telemetry(1000, state=1, last_seq=0))
+    nav.on_message(telemetry(1000, state=M.MasterState.WALKING, last_seq=0))
     nav.transmit(1_000_000_000, client)
     assert [c.kind for c in frames(client.take())] == [M.STOP]
     # a foot that landed 20 mm up a step, a whole stride on, is ground, not a strike

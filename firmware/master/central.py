@@ -24,10 +24,10 @@ from mrowa.firmware.master.levelling import Levelling, tilt_rotation, to_level
 from mrowa.firmware.master.qspi import QspiQueue
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.codec import Codec
+from mrowa.firmware.protocol.host_messages import MasterState
 from mrowa.firmware.protocol.master import LegLink
 
 LEGS = (1, 2, 3, 4, 5, 6)
-STANDING, WALKING, HALTED, DONE = 0, 1, 2, 3
 G_MM_S2 = 9806.65
 ACCEL_WINDOW_NS = 20_000_000         # the half width of the IMU's filter window ...
 ACCEL_WINDOW_LAG_NS = 19_000_000     # ... and its centre before the read (imu.ImuSettings)
@@ -77,7 +77,7 @@ class CentralUnit:
         self.footholds = Footholds(list(planner.legs))
         self.next_tick_ns = 0
         self.ticks = 0
-        self.state = STANDING
+        self.state = MasterState.STANDING
         self.failed_leg = 0
         self.halt_reason = ""
         self.halt_t_ns: int | None = None
@@ -146,12 +146,12 @@ class CentralUnit:
                 self._gains[leg] = self._gains_sent[leg]
             if ok:
                 self.footholds.on_status(leg, reply.status)
-        if self.policy.record(leg, ok, reason) and self.state != HALTED:
+        if self.policy.record(leg, ok, reason) and self.state != MasterState.HALTED:
             self._halt(leg, reason)
         return reply.accepted
 
     def _halt(self, leg: int, reason: str) -> None:
-        self.state = HALTED
+        self.state = MasterState.HALTED
         self.failed_leg = leg
         self.halt_reason = (f"leg {leg}: {reason} for {self.settings.k_ticks} gait ticks "
                             f"in a row")
@@ -269,18 +269,22 @@ class CentralUnit:
         waiting = self._attitude_tick(t_ns)
         if not waiting:
             self.planner.update(t_ns)
-        if self.state != HALTED:
-            self.state = DONE if self.planner.idle and t_ns >= self.planner.busy_until_ns else (
-                STANDING if self.planner.active is None else WALKING)
+        if self.state != MasterState.HALTED:
+            if self.planner.idle and t_ns >= self.planner.busy_until_ns:
+                self.state = MasterState.DONE
+            elif self.planner.active is None:
+                self.state = MasterState.STANDING
+            else:
+                self.state = MasterState.WALKING
         # two ticks ahead: a lost frame leaves the leg a segment still under way, and
         # the stream of targets gives each segment its end velocity (P5.3.1)
         ahead_ns = 2 * self.settings.gait_tick_ns
         move_ms = ahead_ns // 1_000_000
-        held = self.state != HALTED and self._hold_for_touchdown(t_ns + ahead_ns)
+        held = self.state != MasterState.HALTED and self._hold_for_touchdown(t_ns + ahead_ns)
         if not held:
             self.footholds.tick()
         posing = self.planner.active is not None and self.planner.active.kind == walk.POSE
-        if self.attitude.valid and self.state != HALTED and not posing:
+        if self.attitude.valid and self.state != MasterState.HALTED and not posing:
             # (a pose command's own move sets the body's new pose; the loop holds meanwhile)
             roll, pitch, _ = self.attitude.rpy()
             want = self.planner.pose
@@ -302,7 +306,7 @@ class CentralUnit:
                 t_target = t_ns + ahead_ns
                 seg = self.planner.segment(leg, t_target)
                 p, _phase = self.planner.target(leg, t_target)
-                if self.state != HALTED:
+                if self.state != MasterState.HALTED:
                     p_plan = p
                     p = self.footholds.adjust(leg, p, seg, self.planner.progress(seg, t_target),
                                               t_target, check=False)

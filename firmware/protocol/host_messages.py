@@ -8,10 +8,21 @@ FrameDrop("type"): the frame is dropped and counted like a CRC failure, never ha
 
 from __future__ import annotations
 
+import enum
 import struct
 from dataclasses import dataclass
 
 from mrowa.firmware.protocol.host_frames import FrameDrop
+
+
+class MasterState(enum.IntEnum):
+    """What the master is doing (the central unit's state): the telemetry's state byte
+    (H4) and DONE_MASTER's (docs/node-link.md) carry these values."""
+
+    STANDING = 0
+    WALKING = 1
+    HALTED = 2              # the error policy stopped the walk
+    DONE = 3                # every command done
 
 # host -> master
 WALK, TURN, POSE, STOP, ESTOP, DRIVE, PING = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07
@@ -133,7 +144,7 @@ class LegTelemetry:
 @dataclass(frozen=True)
 class Telemetry:
     t_ms: int
-    state: int                    # central: 0 standing, 1 walking, 2 halted, 3 done
+    state: int                    # a MasterState (an int as it arrives: any byte)
     flags: int                    # F_ESTOP | F_DRIVE | F_POSE_OK | F_TURNING | F_POSING
     last_seq: int                 # seq of the last command the master took (not a PING)
     commands_ok: int              # commands taken, PINGs not counted (u16, wraps)

@@ -59,10 +59,10 @@ def activity(tel: M.Telemetry | None, last_taken: M.HostCommand | None) -> str:
         return "waiting"
     if tel.flags & M.F_ESTOP:
         return "e-stop"
-    if tel.state == 2:
+    if tel.state == M.MasterState.HALTED:
         return "halted"
     stop = last_taken is not None and last_taken.kind == M.STOP
-    if tel.state == 1:
+    if tel.state == M.MasterState.WALKING:
         if stop:
             return "stopping"
         return ("turning" if tel.flags & M.F_TURNING else

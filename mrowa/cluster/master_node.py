@@ -14,6 +14,7 @@ from mrowa.cluster.options import RunOptions
 from mrowa.firmware.master import walk
 from mrowa.firmware.master.central import CentralUnit, MasterSettings
 from mrowa.firmware.master.host_link import HostLink
+from mrowa.firmware.protocol.host_messages import MasterState
 
 
 def build(opts: RunOptions) -> CentralUnit:
@@ -70,8 +71,8 @@ class MasterNode:
                 link.tick(u.next_tick_ns - u.settings.gait_tick_ns, u.state, u.last_status,
                           u.planner, self.miso_bad, u.attitude_rpy())
             tx = link.take_tx()
-            if self.interactive and state == nodelink.MASTER_DONE:
-                state = nodelink.MASTER_STANDING
+            if self.interactive and state == MasterState.DONE:
+                state = MasterState.STANDING
         return nodelink.pack_done_master(nodelink.DoneMaster(
             state, u.failed_leg, u.planner.commanded_mm_rad, verdicts, transfers,
             u.next_tick_ns, tx, u.attitude_rpy()))

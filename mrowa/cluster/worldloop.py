@@ -35,6 +35,7 @@ from mrowa.bus.spi import SpiWire
 from mrowa.cluster import liveness, outcome, runsetup
 from mrowa.cluster.liveness import NodeFailed
 from mrowa.cluster.options import RunOptions
+from mrowa.firmware.protocol.host_messages import MasterState
 from mrowa.host.world_side import WorldHost
 
 FRAME_GAP_NS = 2_000            # CS high between two frames of the QSPI queue ...
@@ -245,7 +246,7 @@ class WorldLoop:
         self.master_waiting: list[Deferred] = []
         self.master_until = 0            # the master and the UART have run to here
         self.master_idle_until = 0
-        self.master_state = nodelink.MASTER_STANDING
+        self.master_state = MasterState.STANDING
         self.failed_leg = 0
         self.commanded = (0.0, 0.0, 0.0)
         self.uart_rx = b""               # bytes for the master, kept while it idles
@@ -457,12 +458,12 @@ class WorldLoop:
             self.stats.attitude_est.append((dm.idle_until_ns - self.gait_tick_ns, *dm.attitude_rad))
             self.attitudes.append((dm.idle_until_ns - self.gait_tick_ns, dm.attitude_rad))
         self.master_idle_until = dm.idle_until_ns
-        if self.master_state == nodelink.MASTER_HALTED and self.halted_at is None:
+        if self.master_state == MasterState.HALTED and self.halted_at is None:
             # a problem unless the scenario's [expect] allows it (mrowa/cluster/outcome.py)
             self.halted_at = t_end
             self.halted_leg = self.failed_leg
             self.end_ns = min(self.end_ns, t_end + HOLD_AFTER_HALT_NS)
-        if self.master_state == nodelink.MASTER_DONE and self.done_at is None:
+        if self.master_state == MasterState.DONE and self.done_at is None:
             self.done_at = t_end
             self.end_ns = min(self.end_ns, t_end + SETTLE_AFTER_DONE_NS)
         # the queue clocked at the boundary t_end (none at the run's last boundary:

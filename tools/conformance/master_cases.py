@@ -16,7 +16,7 @@ from mrowa.bus.ledger import Ledger
 from mrowa.bus.spi import SpiWire
 from mrowa.cluster.master_node import build as build_master
 from mrowa.cluster.options import RunOptions
-from mrowa.firmware.master.central import HALTED
+from mrowa.firmware.protocol.host_messages import MasterState
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.slave import LegEndpoint
 from mrowa.scenario import default as default_scenario
@@ -110,7 +110,7 @@ def case_supersede(b_seed: int, sb: Scoreboard) -> int:
     b.run_ticks(tick + 10)
     rejected = [v for t, leg, v in b.verdicts if t == tick and leg == 1]
     sb.equal("leg 1's verdict on the truncated frame", [False], rejected)
-    sb.equal("master state (one bad tick < K)", False, b.unit.state == HALTED)
+    sb.equal("master state (one bad tick < K)", False, b.unit.state == MasterState.HALTED)
     tg = dict(b.targets(1, tick))
     sb.true("the walk moves leg 1's target between the two ticks",
             tg.get(tick) != tg.get(tick + 1), f"{tg.get(tick)} vs {tg.get(tick + 1)}")
@@ -143,9 +143,9 @@ def case_k_tick_stop(b_seed: int, sb: Scoreboard) -> int:
     """K bad ticks in a row on leg 3 ⇒ halted naming leg 3, targets frozen; K − 1 ⇒ walking."""
     k = build_master(RunOptions(seed=b_seed)).settings.k_ticks
     near = _k_run(b_seed, k - 1)
-    sb.equal(f"{k - 1} bad ticks: master halted", False, near.unit.state == HALTED)
+    sb.equal(f"{k - 1} bad ticks: master halted", False, near.unit.state == MasterState.HALTED)
     b = _k_run(b_seed, k)
-    sb.equal(f"{k} bad ticks: master halted", True, b.unit.state == HALTED)
+    sb.equal(f"{k} bad ticks: master halted", True, b.unit.state == MasterState.HALTED)
     sb.equal(f"{k} bad ticks: failed leg", 3, b.unit.failed_leg)
     halt_tick = WALKING_FROM_TICK + k
     for leg in range(1, 7):
@@ -161,9 +161,9 @@ def case_dead_leg(b_seed: int, sb: Scoreboard) -> int:
     dead = WALKING_FROM_TICK
     b = MasterBench(b_seed, dead_from_tick={5: dead})
     b.run_ticks(dead + k - 2)
-    sb.equal(f"{k - 2} ticks after leg 5 died: halted", False, b.unit.state == HALTED)
+    sb.equal(f"{k - 2} ticks after leg 5 died: halted", False, b.unit.state == MasterState.HALTED)
     b.run_ticks(4)
-    sb.equal(f"{k + 2} ticks after leg 5 died: halted", True, b.unit.state == HALTED)
+    sb.equal(f"{k + 2} ticks after leg 5 died: halted", True, b.unit.state == MasterState.HALTED)
     sb.equal("failed leg", 5, b.unit.failed_leg)
     return b.t_ns
 
