@@ -49,7 +49,7 @@ def _joint(j, field="joint") -> int:
 
 # P5.3.2 touchdown: a standing foot is not pressed below where its switch closed faster
 # than TOUCHDOWN_SINK_MM_PER_S (a landing's press would lift the body off the other feet:
-# docs/cluster.md; the sink is the master's body-lift rate, so the standing feet can raise
+# docs/notes.md; the sink is the master's body-lift rate, so the standing feet can raise
 # the body up a slope), and a foot that meets the ground with its move still going down
 # is stopped there within TOUCHDOWN_STOP_MS
 TOUCHDOWN_PRELOAD_MM = 0.0

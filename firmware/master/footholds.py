@@ -67,7 +67,7 @@ class Footholds:
         offset = z - seg.b[2] + self.body_lift_mm
         # the leg stops a landing foot at its switch (P5.3.2), so the touchdown is where
         # it stands: a foot held to an older, higher foothold would stand off the ground
-        # (a 4 mm dead band here left stance feet hovering, docs/cluster.md)
+        # (a 4 mm dead band here left stance feet hovering, docs/notes.md)
         if abs(offset - self.offset_mm[i]) > self.deadband_mm:
             self.offset_mm[i] = offset
         self._searching[i] = False
