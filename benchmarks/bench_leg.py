@@ -10,7 +10,6 @@ from mrowa.firmware import kinematics
 from mrowa.firmware.leg.commands import MoveFoot, SetTorque
 from mrowa.firmware.leg.servo import LegFirmware
 from mrowa.plant.board import LegBoard, LegNode
-from mrowa.plant.mechanics import LegDrive
 from mrowa.plant.stand import TestStand
 
 SIM_MS = 2000

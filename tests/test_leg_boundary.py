@@ -28,7 +28,6 @@ def test_firmware_imports_nothing_physical():
 
 def test_firmware_runs_on_any_peripherals():
     """A conformance harness can stand in for the board: four methods and a timer."""
-    from mrowa.firmware.leg.commands import MoveJoints
     from mrowa.firmware.leg.servo import LegFirmware
 
     class Harness:

@@ -28,7 +28,7 @@ def test_twenty_seconds_of_stepping_on_the_block():
     contacts = 0
     for n in range(80):
         run.node.command(MoveFoot(*FEET[n % 4], 240))
-        tr = run.run(250)
+        run.run(250)
         st = run.node.status()
         assert not any(j.overcurrent for j in st.joints), n
         contacts += st.foot_contact

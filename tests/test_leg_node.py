@@ -189,7 +189,7 @@ def test_quantum_and_tick_rate_are_independent():
     # a 500 Hz loop still tracks on the stand
     run = StandRun(LEG, Q0, LegFirmwareConfig(tick_hz=500), quantum_ns=2_000_000)
     run.node.command(MoveJoints((Q0[0] + 0.5, Q0[1], Q0[2]), 400))
-    tr = run.run(1000)
+    run.run(1000)
     assert abs(run.state.q_rad[0] - (Q0[0] + 0.5)) < math.radians(1)
 
 
