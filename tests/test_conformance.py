@@ -77,7 +77,9 @@ def test_the_mutants_fail_the_whole_suite():
 def test_junit_xml_has_one_testcase_per_case_and_the_seed(tmp_path, capsys):
     path = tmp_path / "conformance.xml"
     code = main(["conformance", "--seed", "7", "--junit", str(path), "--json"])
-    out = json.loads(capsys.readouterr().out)
+    said = capsys.readouterr()
+    out = json.loads(said.out)
+    assert f"wrote {path}" in said.err               # named, off the JSON on stdout
     assert code == (0 if out["passed"] else 1)
     root = ET.parse(path).getroot()
     suite = root.find("testsuite")

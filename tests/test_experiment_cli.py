@@ -27,6 +27,7 @@ def test_json_rows_and_plot(tmp_path):
         assert r["ci_low"] <= r["rate"] <= r["ci_high"]
         assert r["codec"]["bit_for_bit_mismatches"] == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert f"wrote {png}" in p.stderr                # named, off the JSON on stdout
 
 
 def test_exact_only_table():

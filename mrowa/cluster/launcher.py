@@ -57,6 +57,17 @@ class RunOutcome:
     startup_s: float | None = None   # launch to the first SPI frame on the wire, wall clock
 
 
+ESTIMATE_AFTER_NS = 1_000_000_000
+
+
+def estimate_line(total_ns: int, t_ns: int, rtf: float) -> str:
+    """The run's wall time, said up front from the pace of its first simulated second."""
+    left = (total_ns - t_ns) / 1e9 / rtf
+    when = f"{left:.0f} s" if left < 120 else f"{left / 60:.1f} min"
+    return (f"{total_ns / 1e9:.1f} s to simulate: about {when} more of wall time at the pace "
+            f"of the first simulated second (RTF {rtf:.2f})")
+
+
 class Progress:
     """One line on stderr, rewritten in place on a terminal, every 10 % otherwise."""
 
@@ -66,6 +77,7 @@ class Progress:
         self.last_decile = -1
         self.first = None           # (wall, t_ns) of the first report: the pace is measured
                                     # from there, the start-up left out
+        self.estimated = False      # the run's wall time said once, after a simulated second
 
     def update(self, t_ns: int, total_ns: int) -> None:
         if not self.enabled or total_ns <= 0:
@@ -78,6 +90,9 @@ class Progress:
         if wall > 0 and sim_ns > 0:
             rtf = sim_ns / 1e9 / wall
             pace = f"RTF {rtf:5.1f}  ETA {(total_ns - t_ns) / 1e9 / rtf:5.1f} s"
+            if not self.estimated and sim_ns >= ESTIMATE_AFTER_NS and t_ns < total_ns:
+                self.estimated = True
+                sys.stderr.write(("\n" if self.tty else "") + estimate_line(total_ns, t_ns, rtf) + "\n")
         else:
             pace = "RTF    --  ETA    --  "
         bar = "#" * int(frac * 30)

@@ -15,6 +15,13 @@ def print_json(obj: Any) -> None:
     sys.stdout.write("\n")
 
 
+def say_wrote(path, json_out: bool = False) -> None:
+    """Every file a command writes is named: `wrote PATH`, on stdout, or on stderr when
+    stdout carries --json."""
+    import sys
+    print(f"wrote {path}", file=sys.stderr if json_out else sys.stdout)
+
+
 def add_json(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print machine-readable JSON")
 

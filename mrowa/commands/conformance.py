@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mrowa.commands.common import add_json, leg_number, output_file, print_json, seed_value
+from mrowa.commands.common import add_json, leg_number, output_file, print_json, say_wrote, seed_value
 from mrowa.errors import CheckFailed, InputError
 
 
@@ -58,6 +58,8 @@ def run(args) -> int:
         print_json(report.to_json(result))
     else:
         print(report.table(result))
+    if junit_path is not None:
+        say_wrote(junit_path, args.json)
     if not result.passed:
         failed = [c.name for c in result.cases if not c.passed]
         raise CheckFailed(f"{len(failed)} of {len(result.cases)} cases failed: {', '.join(failed)}")

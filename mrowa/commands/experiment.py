@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from mrowa.commands.common import (add_json, format_table, output_file, print_json, seed_value,
-                                   sim_seconds)
+                                   say_wrote, sim_seconds)
 from mrowa.errors import CheckFailed, InputError
 from mrowa.firmware.protocol.crc import DEFAULT_NAME, lookup
 
@@ -249,6 +249,9 @@ def run_crc(args) -> int:
         if not any(r["channel"] == "bsc" for r in rows):
             raise InputError("--plot: P_ud against BER needs --channel bsc")
         ce.plot(rows, args.plot)
+        say_wrote(args.plot, args.json)
+    if args.out:
+        say_wrote(args.out, args.json)
     if args.check and not args.exact_only:
         bad = ce.check_rows(rows)
         if bad:
@@ -350,4 +353,7 @@ def run_cluster(args) -> int:
                                   for s in summ]))
     if args.plot:
         ke.plot(summ, args.plot)
+        say_wrote(args.plot, args.json)
+    if args.out:
+        say_wrote(args.out, args.json)
     return 0

@@ -275,3 +275,5 @@ def _save(fig, path):
         fig.savefig(path, dpi=100)
     except OSError as e:
         raise InputError(f"argument --plot: cannot write {path!r}: {e.strerror}") from None
+    import sys
+    print(f"wrote {path}", file=sys.stderr)      # stdout is the table, or the --json

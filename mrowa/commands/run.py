@@ -260,4 +260,7 @@ def print_summary(r: dict) -> None:
               f"host link dropped {r['host_link']['host_rx_dropped']} frames at the host")
     for k, v in r.get("files", {}).items():
         print(f"wrote {v}")
+    if not r.get("files"):
+        print("no files written (--out DIR writes the frame log, the ground truth, the map and "
+              "the plots; --vcd and --pcap add the bus traces)")
     print(f"digest {r['digest']}")
