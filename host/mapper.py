@@ -147,9 +147,12 @@ class HeightMap:
                 lim = max(1.0, float(err.max())) if err.size else 1.0
                 kw = {"vmin": -lim, "vmax": lim}
             im = ax.imshow(data, origin="lower", extent=ext, cmap=cmap, **kw)
-            fig.colorbar(im, ax=ax, label=label)
-            ax.set_xlabel("x, mm")
-            ax.set_ylabel("y, mm")
+            from mpl_toolkits.axes_grid1 import make_axes_locatable
+            # the colour bar as tall as the map drawn, beside it
+            cax = make_axes_locatable(ax).append_axes("right", size="5%", pad=0.08)
+            fig.colorbar(im, cax=cax, label=label)
+            ax.set_xlabel("world x, mm")
+            ax.set_ylabel("world y, mm")
             ax.set_title(f"terrain map, {self.cell_mm:g} mm cells" if name == "map_png"
                          else "map - ground truth", fontsize=10)
             fig.tight_layout()

@@ -214,15 +214,18 @@ class RunSetup:
         q_ref = np.array([s[2] for s in stats.samples])
         q = np.array([s[3] for s in stats.samples])
         arrays = log.as_arrays()
+        # each plot says which run it is
+        note = (f"scenario {self.scenario.name}, seed {self.seed}, CRC {self.crc_name}, "
+                f"BER {self.opts.ber or 0:g}, {self.duration_ns / 1e9:g} s")
         writers = (
             ("ground_truth", "ground_truth.npz",
              lambda p: log.save_npz(p, self.scenario.terrain)),
             ("path_png", "path.png",
-             lambda p: plots.plot_body_path(arrays, self.scenario.terrain, p)),
+             lambda p: plots.plot_body_path(arrays, self.scenario.terrain, p, note)),
             ("joints_png", "joints_leg1.png",
-             lambda p: plots.plot_joint_tracking(t, q_ref[:, 0], q[:, 0], 1, p)),
+             lambda p: plots.plot_joint_tracking(t, q_ref[:, 0], q[:, 0], 1, p, note)),
             ("gait_png", "gait_timing.png",
-             lambda p: plots.plot_contact_timing(t, arrays["foot_contact"], p)))
+             lambda p: plots.plot_contact_timing(t, arrays["foot_contact"], p, note)))
         for key, name, write in writers:
             with replacing(out / name) as tmp:
                 write(tmp)

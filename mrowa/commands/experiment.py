@@ -352,7 +352,8 @@ def run_cluster(args) -> int:
                                        s[m], float) else s[m]) for m in ke.METRICS]]
                                   for s in summ]))
     if args.plot:
-        ke.plot(summ, args.plot)
+        ke.plot(summ, args.plot, f"{args.duration:g} s a run, seeds {args.seeds}, "
+                f"{'the default scenario' if not args.scenario else Path(args.scenario).name}")
         say_wrote(args.plot, args.json)
     if args.out:
         say_wrote(args.out, args.json)

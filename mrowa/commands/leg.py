@@ -151,7 +151,9 @@ def _stand_test(args) -> int:
            "foot_contact": status.foot_contact,
            "joints": per_joint}
     if args.plot:
-        _plot_stand(args.plot, tr, i0, moved)
+        _plot_stand(args.plot, tr, i0, moved,
+                    f"leg {leg.leg} on the test stand: {'joint' if args.move else 'foot'} move over "
+                    f"{args.time:g} ms, control tick {args.tick_hz:g} Hz")
     if args.json:
         print_json(out)
     else:
@@ -226,7 +228,7 @@ def _motor_test(args) -> int:
     return 0
 
 
-def _plot_stand(path, tr, i0, moved):
+def _plot_stand(path, tr, i0, moved, title=""):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -246,6 +248,7 @@ def _plot_stand(path, tr, i0, moved):
         a.grid(True, alpha=0.3)
         a.legend(loc="best", fontsize=8)
     ax[3].set_xlabel("time, ms")
+    ax[0].set_title(title or "the leg on the test stand")
     fig.tight_layout()
     _save(fig, path)
 

@@ -137,28 +137,48 @@ def summary(rows: list[dict]) -> list[dict]:
     return out
 
 
-def plot(summ: list[dict], path: str) -> None:
+# each metric of the table: (y label with its unit, how the seeds are pooled, a count?)
+PLOTTED = {
+    "corrupted_accepted": ("frames, summed over seeds", True),
+    "corrupted_commands_applied": ("commands, summed over seeds", True),
+    "max_foot_error_mm": ("mm, the largest over seeds", False),
+    "falls": ("falls, summed over seeds", True),
+    "min_stability_margin_mm": ("mm, the least over seeds", False),
+    "distance_m": ("m, the mean over seeds", False),
+    "halted": ("fraction of runs halted", False),
+}
+
+
+def plot(summ: list[dict], path: str, settings: str = "") -> None:
+    """Every metric of the summary table against the BER, one panel each, one line per
+    CRC. Counts on a symmetric-log axis, linear below 1, so a zero is drawn at zero
+    (a log axis has no place for it)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    shown = ("corrupted_accepted", "corrupted_commands_applied", "max_foot_error_mm", "falls")
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
-    for ax, m in zip(axes.flat, shown):
+    assert set(PLOTTED) == set(METRICS), "a metric of the table without its panel"
+    fig, axes = plt.subplots(2, 4, figsize=(16, 7))
+    for ax, m in zip(axes.flat, METRICS):
+        label, count = PLOTTED[m]
         for i, crc in enumerate(dict.fromkeys(s["crc"] for s in summ)):
             pts = sorted((s["ber"], s[m]) for s in summ
                          if s["crc"] == crc and s["ber"] and s[m] is not None)
             if pts:
                 x, y = zip(*pts)
-                ax.plot(x, [max(v, 1e-1) if m != "max_foot_error_mm" else v for v in y],
-                        "o-", color=f"C{i}", label=crc)
+                ax.plot(x, y, "o-", color=f"C{i}", label=crc)
         ax.set_xscale("log")
-        if m != "max_foot_error_mm":
-            ax.set_yscale("log")
-        ax.set_xlabel("BER")
+        if count:
+            ax.set_yscale("symlog", linthresh=1.0)
+            ax.set_ylim(bottom=0.0)
+        ax.set_xlabel("bit error rate (both directions, every chip-select)")
+        ax.set_ylabel(label)
         ax.set_title(m.replace("_", " "))
         ax.grid(True, which="both", alpha=0.3)
-    axes.flat[0].legend(fontsize=7)
+    axes.flat[-1].axis("off")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    axes.flat[-1].legend(handles, labels, title="CRC", loc="center", fontsize=9)
+    fig.suptitle("mrowa experiment cluster" + (f": {settings}" if settings else ""))
     fig.tight_layout()
     from mrowa.tools.plots import save
     save(fig, path, dpi=110)
