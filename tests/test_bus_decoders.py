@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import struct
 import subprocess
 
@@ -19,7 +20,6 @@ from mrowa.cli import main
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.codec import Codec, FrameError
 from mrowa.firmware.protocol.crc import CATALOGUE, computed_check
-from tests.conftest import needs_tool
 
 LUA = __import__("mrowa.bus.wireshark", fromlist=["x"]).__path__[0] + "/mrowa.lua"
 CRC_NAMES = [s.name for s in CATALOGUE]
@@ -157,7 +157,7 @@ def test_sigrok_reads_every_frame_of_the_vcd_as_the_log_has_it(traced_run, tmp_p
     for cs in range(6):
         leg = cs + 1
         p = subprocess.run(
-            [needs_tool("sigrok-cli"), "-I", "vcd:compress=10000", "-i", str(out / VCD_NAME), "-P",
+            [shutil.which("sigrok-cli"), "-I", "vcd:compress=10000", "-i", str(out / VCD_NAME), "-P",
              f"spi:clk=SCLK:mosi=MOSI:miso=MISO:cs=CS{cs},mrowa:leg={leg}", "-A", "mrowa=request:response"],
             capture_output=True, text=True, timeout=600, env={"SIGROKDECODE_DIR": str(sig), "PATH": "/usr/bin:/bin"})
         assert p.returncode == 0, p.stderr
@@ -186,7 +186,7 @@ def test_tshark_reads_every_frame_of_the_pcap_as_the_log_has_it(traced_run, tmp_
     fields = ["mrowa.cs", "mrowa.leg", "mrowa.req.seq", "mrowa.req.command", "mrowa.req.crc_ok",
               "mrowa.req.x_mm", "mrowa.req.move_ms", "mrowa.rsp.seq", "mrowa.rsp.result",
               "mrowa.rsp.crc_ok", "mrowa.rsp.q2_deg"]
-    cmd = [needs_tool("tshark"), "-X", f"lua_script:{wsh / 'mrowa.lua'}", "-r", str(out / PCAP_NAME),
+    cmd = [shutil.which("tshark"), "-X", f"lua_script:{wsh / 'mrowa.lua'}", "-r", str(out / PCAP_NAME),
            "-T", "fields", "-E", "occurrence=f"]
     for f in fields:
         cmd += ["-e", f]
