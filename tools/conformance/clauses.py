@@ -22,7 +22,6 @@ NOT_A_NODE_CLAUSE = {
     "P1.1": "bus topology",
     "P1.2": "SPI mode and timing: the wire's (bus/spi.py tests)",
     "P2.2.1": "rounding below the encoder's resolution: tests/test_spec_docs.py",
-    "P3.1": "CRC catalogue: tests/test_crc_catalogue.py",
     "P3.2": "the default CRC's Hamming distance: tests/test_crc_hd.py",
     "P3.3": "CRC bit order: tests/test_crc_bursts.py",
     "P4.8": "the master's checks: exercised by P12",

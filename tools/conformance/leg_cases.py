@@ -42,6 +42,7 @@ class Case:
     run: Callable[[Bench, Scoreboard, int], None]      # (bench, scoreboard, run seed)
     fresh: bool = False                                  # needs power-on state: a new process
     also: tuple[str, ...] = ()                           # further clauses it exercises
+    crc: str | None = None                               # run.json's CRC (P3.1): a node of its own
 
 
 CASES: list[Case] = []
@@ -666,6 +667,11 @@ def case_set_gains_effect(b: Bench, sb: Scoreboard, seed: int) -> None:
     sb.response("answer to SET_GAINS", b.answer(x), result=R.OK, command=5)
     sb.torque_below("zero gains, target away from the clamp", b.monitor.last_torque(),
                     HOLD_MAX_NM)
+
+
+# ---- P3.1: the CRC run.json names, each on a node of its own (rule_cases.CRC_ROWS) ----
+
+CASES.extend(import_module("mrowa.tools.conformance.rule_cases").CRC_CASES)
 
 
 # ---- the vectors file ----------------------------------------------------------------

@@ -69,14 +69,23 @@ def run_leg(command: str = DEFAULT_COMMAND, *, leg: int = 1, seed: int = 1,
     (the harness's own tests use an in-process node)."""
     window = WINDOW_NS if coupling == "windowed" else None
     cases = [c for c in leg_case_list() if names is None or c.name in names]
-    codec = Codec()
     results: list[CaseResult] = []
     started = 0
     with tempfile.TemporaryDirectory(prefix="mrowa-conformance-") as tmp:
         work = Path(tmp)
-        config = work / "run.json"
-        RunOptions(seed=seed).write(config)
+        configs: dict[str | None, tuple[Path, Codec]] = {}
+
+        def config_for(crc: str | None) -> tuple[Path, Codec]:
+            """run.json naming the CRC (None: the default, P3.2), and its codec (P3.1)."""
+            if crc not in configs:
+                path = work / ("run.json" if crc is None else f"run-{len(configs)}.json")
+                RunOptions(seed=seed, crc=crc).write(path)
+                configs[crc] = (path, Codec(crc))
+            return configs[crc]
+
+        config_for(None)
         bench: Bench | None = None
+        bench_crc: str | None = None
         broken = ""                       # the node cannot be started: every case fails
         for c in cases:
             sb = Scoreboard()
@@ -86,13 +95,17 @@ def run_leg(command: str = DEFAULT_COMMAND, *, leg: int = 1, seed: int = 1,
                 sb.fail(f"node could not be started: {broken}")
             else:
                 try:
-                    if bench is None or c.fresh:
+                    # a case that names another CRC gets a node started with it, and the
+                    # next case one with the default again
+                    if bench is None or c.fresh or c.crc != bench_crc:
                         if bench is not None:
                             bench.node.close()
+                        config, codec = config_for(c.crc)
                         node = (node_factory(leg, config) if node_factory else
                                 NodeUnderTest(command, leg, config, QUANTUM_NS, codec.frame_len, work))
                         started += 1
                         bench = Bench(node, codec, leg, QUANTUM_NS, window)
+                        bench_crc = c.crc
                         if not c.fresh:
                             bench.step()          # the node loads its first response
                     t0 = bench.t_ns
