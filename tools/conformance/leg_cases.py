@@ -87,10 +87,9 @@ def case_power_on(b: Bench, sb: Scoreboard, seed: int) -> None:
     sb.torque_zero("before any frame", b.monitor.last_torque())
     x = b.send(C.Nop())
     sb.response("response clocked with the first frame", x.status, result=R.NO_PREVIOUS,
-                crc_errors=0, rejects=0,
-                flags_clear=F.TORQUE_ENABLED | F.WATCHDOG | F.ESTOP | F.RX_ERROR)
+                crc_errors=0, rejects=0, flags_clear=F(0xFF))    # every joint inside its range
     sb.response("answer to the first frame", b.answer(x), result=R.OK,
-                flags_clear=F.TORQUE_ENABLED | F.WATCHDOG)
+                flags_clear=F.TORQUE_ENABLED | F.WATCHDOG | F.JOINT_LIMIT | F.OVERCURRENT)
     b.idle_ns(70 * MS)                   # armed by that first frame now (P8.1)
     x = b.send(C.Nop())
     b.send(C.Nop())

@@ -970,6 +970,48 @@ def case_overcurrent_latched(b: Bench, sb: Scoreboard, seed: int) -> None:
             flags_clear=F.OVERCURRENT | F.RX_ERROR, flags_set=F.TORQUE_ENABLED)
 
 
+# ---- P8.4: a joint-limit event beside the other latched flags ---------------------------
+
+LIMIT_PAST_DEG = 2.0          # the clamp this far past the high end of q1's range
+
+
+@case("P8.4", "a joint-limit event (the clamp set 2° past q1's high end, torque off) "
+              "beside RX_ERROR, WATCHDOG and ESTOP latched before it: every flag reads set "
+              "while the joint is there and after it is back, the stop still refuses a "
+              "motion; CLEAR_FAULTS away from the limit clears all but ESTOP",
+      also=("P6.5", "P8.5", "P5.11"))
+def case_joint_limit_beside_latches(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    b.send(C.TorqueEnable())
+    b.frame(b.raw(0x0B))                              # RX_ERROR
+    b.idle_ns(60 * MS)                                # WATCHDOG (the default 50 ms)
+    b.send(C.EmergencyStop())                         # ESTOP, torque off
+    latched = F.RX_ERROR | F.WATCHDOG | F.ESTOP
+    x = b.send(C.Nop())
+    _expect(sb, "before the limit", b.answer(x), result=R.OK, flags_set=latched,
+            flags_clear=F.JOINT_LIMIT | F.TORQUE_ENABLED)
+    hi = math.degrees(geometry(b.leg).joint_ranges_rad[0][1])
+    b.stand.set_deg(hi + LIMIT_PAST_DEG, CLAMP_DEG[1], CLAMP_DEG[2])
+    b.idle_ns(10 * MS)
+    x = b.send(C.Nop())
+    _expect(sb, f"q1 at {hi + LIMIT_PAST_DEG:.1f}° (past its end)", b.answer(x), result=R.OK,
+            flags_set=latched | F.JOINT_LIMIT, flags_clear=F.TORQUE_ENABLED)
+    x = b.send(_joint_move())
+    b.send(C.Nop())
+    _expect(sb, "JOINT_TARGETS at the limit, the stop latched", b.answer(x),
+            result=R.ESTOP_LATCHED, flags_set=latched | F.JOINT_LIMIT, flags_clear=F.MOVING)
+    sb.torque_zero("at the limit, the stop latched", b.monitor.last_torque())
+    b.stand.set_deg(*CLAMP_DEG)
+    b.idle_ns(10 * MS)
+    x = b.send(C.Nop())
+    _expect(sb, "back inside the range", b.answer(x), result=R.OK,
+            flags_set=latched | F.JOINT_LIMIT)
+    x = b.send(C.ClearFaults())
+    _expect(sb, "CLEAR_FAULTS back inside", b.answer(x), result=R.OK, flags_set=F.ESTOP,
+            flags_clear=F.JOINT_LIMIT | F.RX_ERROR | F.WATCHDOG)
+    b.send(C.Reset())
+
+
 # ---- P5.5 with a target a fraction of a degree away ------------------------------------
 
 @case("P5.5", "a target 0.14° away, move_ms 1, sent with torque off is followed once "
