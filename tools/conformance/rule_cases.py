@@ -529,6 +529,30 @@ def case_watchdog_timing(b: Bench, sb: Scoreboard, seed: int) -> None:
     _start(b)
 
 
+@case("P8.2", "the watchdog holds the position measured when it fires, once: the clamp "
+              "then moved 1° away (kp 8), the leg pushes back towards where it timed out, "
+              "20 ms and 200 ms later, until a good frame", also=("P5.7",))
+def case_watchdog_holds_once(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    b.send(C.TorqueEnable())
+    b.send(C.SetGains(*WATCHDOG_GAINS, 0b111))
+    b.send(C.Hold())
+    b.idle_ns(70 * MS)                                # timed out at 50 ms: holding the clamp
+    sb.torque_below("timed out at the clamp", b.monitor.last_torque(), HOLD_MAX_NM)
+    b.stand.set_deg(*[v + WATCHDOG_PUSH_DEG for v in CLAMP_DEG])
+    for after_ms in (20, 180):
+        b.idle_ns(after_ms * MS)
+        sb.torque_towards(f"pushed 1° away, silent: {after_ms} ms on, back towards where it "
+                          f"timed out", b.monitor.last_torque(), (-1, -1, -1), PUSH_MIN_NM)
+    x = b.send(C.Hold())                              # a good frame: hold here now (P5.7)
+    b.send(C.Nop())
+    _expect(sb, "HOLD after the timeout", b.answer(x), result=R.OK, flags_set=F.WATCHDOG)
+    sb.torque_below("HOLD where the clamp is now", b.monitor.last_torque(), HOLD_MAX_NM)
+    b.stand.set_deg(*CLAMP_DEG)
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+    b.send(C.Hold())
+
+
 @dataclass(frozen=True)
 class Feed:
     name: str
