@@ -18,6 +18,7 @@ from typing import Callable
 
 from mrowa.bus.faults import seed_for
 from mrowa.firmware.protocol import commands as C
+from mrowa.firmware.protocol.codec import Codec
 from mrowa.firmware.protocol.frames import DATA_BYTES, request_data_id
 from mrowa.tools.conformance.bench import FRAME_PERIOD_NS, Bench
 from mrowa.tools.conformance.scoreboard import Scoreboard
@@ -668,9 +669,54 @@ def case_set_gains_effect(b: Bench, sb: Scoreboard, seed: int) -> None:
                     HOLD_MAX_NM)
 
 
-# ---- P3.1: the CRC run.json names, each on a node of its own (rule_cases.CRC_ROWS) ----
+# ---- P3.1: the CRC run.json names, each on a node of its own ---------------------------
 
-CASES.extend(import_module("mrowa.tools.conformance.rule_cases").CRC_CASES)
+# (case name, catalogue name): at the default's width another polynomial and bit order,
+# and another width (frame length 19, P3.1). Each row gets a node of its own,
+# started with run.json's `crc` (docs/node-link.md N1.2), and a codec of that CRC.
+CRC_ROWS = [("crc_16_kermit", "CRC-16/KERMIT"), ("crc_32", "CRC-32/ISO-HDLC")]
+
+
+def _crc_case(name: str):
+    def run(b: Bench, sb: Scoreboard, seed: int) -> None:
+        n = b.codec.frame_len
+        sb.equal(f"{name}: HELLO's frame length", n, b.node.hello.frame_len)
+        x = b.send(C.Nop())
+        sb.response(f"{name}: the power-on response (sealed with it)", x.status,
+                    result=R.NO_PREVIOUS, crc_errors=0, rejects=0)
+        x = b.send(C.TorqueEnable())
+        b.send(C.Hold())
+        sb.response(f"{name}: TORQUE_ENABLE", b.answer(x), result=R.OK, seq=x.mosi[2],
+                    flags_set=F.TORQUE_ENABLED)
+        # the default CRC's frame: another CRC field (CRC_ERROR), or another byte count
+        default = Codec()
+        other = default.encode_request(b.leg, b.seq, _joint_move())
+        x = b.frame(other)
+        want = R.CRC_ERROR if default.frame_len == n else R.LENGTH_ERROR
+        sb.response(f"{name}: a JOINT_TARGETS sealed with {default.crc.spec.name} "
+                    f"({default.frame_len} bytes)", b.answer(x), result=want,
+                    crc_errors=int(want is R.CRC_ERROR), rejects=int(want is R.LENGTH_ERROR),
+                    flags_clear=F.MOVING)
+        sb.torque_below(f"{name}: the other CRC's frame not applied", b.monitor.last_torque(),
+                        HOLD_MAX_NM)
+        x = b.frame(_corrupt(b.codec.encode_request(b.leg, b.seq, _joint_move()), 8 * n - 1))
+        sb.response(f"{name}: the last bit of its CRC field flipped", b.answer(x),
+                    result=R.CRC_ERROR, flags_clear=F.MOVING)
+        x = b.send(_joint_move())
+        b.send(C.Nop())
+        sb.response(f"{name}: JOINT_TARGETS (its own CRC)", b.answer(x), result=R.OK,
+                    flags_set=F.MOVING | F.RX_ERROR)
+        _pushing(b, sb, f"{name}: JOINT_TARGETS obeyed")
+        b.send(C.Hold())
+    return run
+
+
+# last: their nodes are their own, a case after them would need the default one again
+for _name, _crc in CRC_ROWS:
+    CASES.append(Case(_name, "P3.1", f"run.json names {_crc}: the node frames with it (HELLO's "
+                      "frame length, the power-on response, OK for its frames), a frame of the "
+                      "default CRC and a flipped CRC bit are rejected", _crc_case(_crc),
+                      also=("P4.2", "P4.3"), crc=_crc))
 
 
 # ---- the vectors file ----------------------------------------------------------------

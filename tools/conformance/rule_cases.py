@@ -25,7 +25,6 @@ from mrowa.cluster import runsetup
 from mrowa.cluster.options import RunOptions
 from mrowa.firmware import kinematics
 from mrowa.firmware.protocol import commands as C
-from mrowa.firmware.protocol.codec import Codec
 from mrowa.firmware.protocol.frames import request_data_id
 from mrowa.tools.conformance.bench import Bench
 from mrowa.tools.conformance.leg_cases import (CASES, HOLD_MAX_NM, MOVE_MS, MS, PUSH_MIN_NM, Case,
@@ -112,58 +111,6 @@ def _due(b: Bench, cmd: C.Command) -> bytes:
 def _fetch(b: Bench) -> None:
     """One more NOP, so the last frame's answer has been clocked out."""
     _quick(b, b.request(C.Nop()))
-
-
-# ---- P3.1: the CRC named in run.json ------------------------------------------------
-
-# (case name, catalogue name): at the default's width another polynomial and bit order,
-# and another width (frame length 19, P3.1). Each row gets a node of its own,
-# started with run.json's `crc` (docs/node-link.md N1.2), and a codec of that CRC.
-CRC_ROWS = [("crc_16_kermit", "CRC-16/KERMIT"), ("crc_32", "CRC-32/ISO-HDLC")]
-
-
-def _crc_case(name: str):
-    def run(b: Bench, sb: Scoreboard, seed: int) -> None:
-        n = b.codec.frame_len
-        sb.equal(f"{name}: HELLO's frame length", n, b.node.hello.frame_len)
-        x = b.send(C.Nop())
-        _expect(sb, f"{name}: the power-on response (sealed with {name})", x.status,
-                result=R.NO_PREVIOUS, crc_errors=0, rejects=0)
-        x = b.send(C.TorqueEnable())
-        b.send(C.Hold())
-        _expect(sb, f"{name}: TORQUE_ENABLE", b.answer(x), result=R.OK, seq=x.mosi[2],
-                flags_set=F.TORQUE_ENABLED)
-        # the default CRC's frame: another CRC field (CRC_ERROR), or another byte count
-        default = Codec()
-        other = default.encode_request(b.leg, b.seq, _joint_move())
-        x = b.frame(other)
-        want = R.CRC_ERROR if default.frame_len == n else R.LENGTH_ERROR
-        _expect(sb, f"{name}: a JOINT_TARGETS sealed with {default.crc.spec.name} "
-                    f"({default.frame_len} bytes)", b.answer(x), result=want,
-                crc_errors=int(want is R.CRC_ERROR), rejects=int(want is R.LENGTH_ERROR),
-                flags_clear=F.MOVING)
-        sb.torque_below(f"{name}: the other CRC's frame not applied", b.monitor.last_torque(),
-                        HOLD_MAX_NM)
-        x = b.frame(_corrupt(_due(b, _joint_move()), 8 * n - 1))
-        _expect(sb, f"{name}: the last bit of its CRC field flipped", b.answer(x),
-                result=R.CRC_ERROR, flags_clear=F.MOVING)
-        x = b.send(_joint_move())
-        b.send(C.Nop())
-        _expect(sb, f"{name}: JOINT_TARGETS (its own CRC)", b.answer(x), result=R.OK,
-                flags_set=F.MOVING | F.RX_ERROR)
-        _pushing(b, sb, f"{name}: JOINT_TARGETS obeyed")
-        b.send(C.Hold())
-    return run
-
-
-# appended last by leg_cases.py (their nodes are their own: the cases after them would
-# need the default node started again)
-CRC_CASES = []
-for _name, _crc in CRC_ROWS:
-    CRC_CASES.append(Case(_name, "P3.1", f"run.json names {_crc}: the node frames with it (HELLO's "
-                      "frame length, the power-on response, OK for its frames), a frame of the "
-                      "default CRC and a flipped CRC bit are rejected", _crc_case(_crc),
-                      also=("P4.2", "P4.3"), crc=_crc))
 
 
 # ---- every byte count ---------------------------------------------------------------
