@@ -24,6 +24,7 @@ from typing import Callable
 from mrowa.cluster import runsetup
 from mrowa.cluster.options import RunOptions
 from mrowa.firmware import kinematics
+from mrowa.firmware.leg.servo import COUNTS_PER_RAD
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.frames import request_data_id
 from mrowa.tools.conformance.bench import Bench
@@ -912,6 +913,67 @@ def case_streaming(b: Bench, sb: Scoreboard, seed: int) -> None:
         sb.torque_below(f"{row}: 5 ms after the segment's end", b.monitor.last_torque(), HOLD_MAX_NM)
     b.send(C.SetGains(*HARNESS_GAINS, 0b111))
     b.send(C.Hold())
+
+
+def _at_range_end(leg: int, j: int, high: bool) -> tuple[float, float, float]:
+    """A FOOT_TARGET (0.1 mm grid) whose IK puts joint j inside its range but past the
+    last whole encoder count (P8.4's rounding inward): at the range's end, reachable."""
+    g = geometry(leg)
+    lo, hi = g.joint_ranges_rad[j]
+    last = (math.floor(hi * COUNTS_PER_RAD) if high else math.ceil(lo * COUNTS_PER_RAD)) / COUNTS_PER_RAD
+    q = list(STREAM_END_BASE_DEG)
+    q[j] = math.degrees((hi if high else lo) + (last - (hi if high else lo)) / 2)
+    x, y, z = foot_mm(leg, q)
+    for d in sorted(((dx, dy) for dx in range(-3, 4) for dy in range(-3, 4)),
+                    key=lambda d: abs(d[0]) + abs(d[1])):
+        p = (round(x + d[0] / 10, 1), round(y + d[1] / 10, 1), z)
+        try:
+            qj = kinematics.ik(g, p)[j]
+        except kinematics.KinematicsError:
+            continue
+        if (qj > last) if high else (qj < last):
+            return p
+    raise ValueError(f"leg {leg}: no grid point past q{j + 1}'s last count")
+
+
+STREAM_END_BASE_DEG = (0.0, 30.0, -90.0)     # q2, q3 while q1 streams to an end of its range
+# (label, the range's high end?, the second target at the end? else 0.5° inside it)
+STREAM_END_ROWS = [("to q1's high end", True, True), ("to 0.5° inside q1's high end", True, False),
+                   ("to q1's low end", False, True), ("to 0.5° inside q1's low end", False, False)]
+
+
+@case("P5.3.1", "streaming to a range's end: a stream whose target puts a joint at an end "
+                "of its range (past its last whole count, P8.4) ends that joint's segment "
+                "at rest; one 0.5° inside ends at the chord velocity (kp 0: the clamp's "
+                "torque is the seek velocity)", also=("P5.3", "P8.4"))
+def case_streaming_to_range_end(b: Bench, sb: Scoreboard, seed: int) -> None:
+    lo, hi = (math.degrees(v) for v in geometry(b.leg).joint_ranges_rad[0])
+    for label, high, at_end in STREAM_END_ROWS:
+        bound, sign = (hi, 1) if high else (lo, -1)
+        base = list(STREAM_END_BASE_DEG)
+        _start(b)
+        b.stand.set_deg(bound - sign * 2 * STREAM_STEP_DEG, base[1], base[2])
+        _torque_on_holding(b)
+        b.send(C.SetGains(0.0, STREAM_KD, 0b111))
+        a = foot_mm(b.leg, [bound - sign * STREAM_STEP_DEG] + base[1:])
+        c = (_at_range_end(b.leg, 0, high) if at_end else
+             foot_mm(b.leg, [bound - sign * REACH_MARGIN_DEG] + base[1:]))
+        b.frame(b.request(C.FootTarget(*a, 40)), period_ns=10 * MS)
+        x = b.frame(b.request(C.FootTarget(*c, 40)), period_ns=45 * MS)
+        tau = [s.torque_nm[0] * sign for s in b.monitor.samples if x.t_ns < s.t_ns <= x.t_ns + 40 * MS]
+        peak, end = max(tau), sum(tau[-3:-1]) / 2
+        if peak < PUSH_MIN_NM:
+            sb.fail(f"{label}: torque q1: expected a push ≥ {PUSH_MIN_NM} N·m, peak {peak:.4g}")
+        elif at_end:
+            sb.true(f"{label}: torque q1 at the segment's end", end <= 0.2 * peak,
+                    f"expected ≤ a fifth of its peak {peak:.3g} N·m (ends at rest at the "
+                    f"range's end), got {end:.3g}")
+        else:
+            sb.true(f"{label}: torque q1 at the segment's end", end >= 0.5 * peak,
+                    f"expected ≥ half its peak {peak:.3g} N·m (a stream: the chord "
+                    f"velocity), got {end:.3g}")
+    b.stand.set_deg(*CLAMP_DEG)
+    _start(b)
 
 
 # ---- P8.4: an overcurrent event latches its flag ---------------------------------------
