@@ -976,6 +976,107 @@ def case_streaming_to_range_end(b: Bench, sb: Scoreboard, seed: int) -> None:
     _start(b)
 
 
+# (label, the streamed target's height above the touchdown in mm, a stream from the cut?)
+CUT_STREAM_ROWS = [("5 mm above the touchdown", 5.0, True), ("at the touchdown height", 0.0, False)]
+
+
+@case("P5.3.1", "a stream goes on from a touchdown's cut: the switch closes 10 ms into a "
+                "FOOT_TARGET 20 mm down (the move cut at the touchdown height), and 30 ms "
+                "after that target the next one, as a stream, ends at the chord velocity "
+                "from where the cut stopped the foot: up, for a target 5 mm above; at rest "
+                "(holding), for one at the touchdown height", also=("P5.3.2",))
+def case_stream_after_touchdown_cut(b: Bench, sb: Scoreboard, seed: int) -> None:
+    x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
+    for label, up_mm, stream in CUT_STREAM_ROWS:
+        _start(b)
+        _torque_on_holding(b)
+        b.send(C.SetGains(0.0, STREAM_KD, 0b111))
+        b.frame(b.request(C.FootTarget(x0, y0, z0 - 20.0, 100)), period_ns=10 * MS)
+        b.stand.foot_contact = True                    # debounced 5 ms on: the cut
+        b.idle_ns(20 * MS)
+        x = b.frame(b.request(C.FootTarget(x0, y0, z0 + up_mm, 40)), period_ns=45 * MS)
+        seg = [max(abs(t) for t in s.torque_nm) for s in b.monitor.samples
+               if x.t_ns < s.t_ns <= x.t_ns + 40 * MS]
+        peak, end = max(seg), sum(seg[-3:-1]) / 2
+        row = f"the target {label}, 30 ms after the cut one"
+        if stream:
+            sb.true(f"{row} (a stream from the cut): torque at the segment's end",
+                    end >= PUSH_MIN_NM and end >= 0.5 * peak,
+                    f"expected ≥ {PUSH_MIN_NM} N·m and ≥ half its peak {peak:.3g} N·m (the chord "
+                    f"velocity from where the cut stopped), got {end:.3g}")
+        else:
+            sb.true(f"{row} (no way to go from the cut): torque at the segment's end",
+                    end <= HOLD_MAX_NM, f"expected ≤ {HOLD_MAX_NM} N·m (at rest where the cut "
+                    f"stopped), got {end:.3g}")
+        b.send(C.Hold())
+        _set_foot(b, False)
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+
+
+RELAND_UP_MM = 5.0
+
+
+@case("P5.3.2", "after a touchdown's cut the foot target followed is the cut one: the "
+                "switch opens, the clamp rises 5 mm (the leg pushes back down towards it), "
+                "and the switch closes again there, with no new target: the leg stops at the "
+                "new touchdown (holding within 60 ms), it does not press on", also=("P5.3",))
+def case_touchdown_again_after_cut(b: Bench, sb: Scoreboard, seed: int) -> None:
+    x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
+    g = geometry(b.leg)
+    up = [math.degrees(v) for v in kinematics.ik(g, (x0, y0, z0 + RELAND_UP_MM))]
+    _start(b)
+    _torque_on_holding(b)
+    b.send(C.SetGains(*SINK_GAINS, 0b111))
+    b.frame(b.request(C.FootTarget(x0, y0, z0 - 20.0, 100)), period_ns=10 * MS)
+    b.stand.foot_contact = True                        # the cut: at z0, the clamp's height
+    _wait(b, 60)
+    sb.torque_below("cut at the first touchdown", b.monitor.last_torque(), HOLD_MAX_NM)
+    _set_foot(b, False)
+    b.stand.set_deg(*up)
+    _wait(b, 30)
+    sb.true(f"the clamp {RELAND_UP_MM:g} mm up, the switch open: joint torques",
+            max(abs(t) for t in b.monitor.last_torque()) >= PUSH_MIN_NM,
+            f"expected some joint to push ≥ {PUSH_MIN_NM} N·m back down towards the cut "
+            f"target, got {b.monitor.last_torque()}")
+    b.stand.foot_contact = True
+    _wait(b, 60)
+    sb.torque_below(f"the switch closed again {RELAND_UP_MM:g} mm up: stopped there",
+                    b.monitor.last_torque(), HOLD_MAX_NM)
+    b.send(C.Hold())
+    _set_foot(b, False)
+    b.stand.set_deg(*CLAMP_DEG)
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+    b.send(C.Hold())
+
+
+@case("P5.3.2", "a touchdown with the target followed exactly at its height is no cut: "
+                "standing, a FOOT_TARGET 20 mm down (400 ms, 5 mm sideways) is taken at the "
+                "floor; the switch opens and closes again where it was, 50 ms in: the move "
+                "goes on (MOVING 150 ms in), it is not replaced by the 30 ms stop",
+      also=("P6.5.1",))
+def case_touchdown_at_target_height(b: Bench, sb: Scoreboard, seed: int) -> None:
+    x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
+    _start(b)
+    _torque_on_holding(b)
+    _set_foot(b, True)
+    x = b.send(C.FootTarget(x0 + 5.0, y0, z0 - 20.0, 400))   # taken at the floor's height
+    _wait(b, 30)
+    b.stand.foot_contact = False
+    _wait(b, 20)
+    b.stand.foot_contact = True                          # the same height: the same floor
+    _wait(b, 90)
+    y = b.send(C.Nop())
+    _expect(sb, "the target taken at the floor", b.answer(x), result=R.OK,
+            flags_set=F.MOVING | F.FOOT_CONTACT)
+    _expect(sb, "150 ms into the 400 ms move, after a touchdown at its height", b.answer(y),
+            result=R.OK, flags_set=F.MOVING | F.FOOT_CONTACT)
+    _wait(b, 300)
+    y = b.send(C.Nop())
+    _expect(sb, "the move's 400 ms run", b.answer(y), result=R.OK, flags_clear=F.MOVING)
+    b.send(C.Hold())
+    _set_foot(b, False)
+
+
 # ---- P8.4: an overcurrent event latches its flag ---------------------------------------
 
 @case("P8.4", "an overcurrent event (the clamp stalled, pushing, until the firmware trips) "
