@@ -28,6 +28,7 @@ from mrowa.tools.conformance.nodeproc import NodeGone, NodeUnderTest
 from mrowa.tools.conformance.stand import ClampedLeg
 
 FRAME_PERIOD_NS = 10_000_000        # twice the master's rate (P1.5: 20 ms): a leg takes either
+CS_GAP_NS = 2_000                   # P1.5: the chip-select gap between two transfers
 CLEAR_M = 0.05                      # windowed: the clamped foot's height off the bench when up
 
 
@@ -154,10 +155,16 @@ class Bench:
         self.step()
         return x
 
-    def clock(self, mosi: bytes, cs_mask: int | None = None, cs: int | None = None) -> Transfer:
-        """Clock one frame at the current boundary; the node gets it with the next step."""
+    def clock(self, mosi: bytes, cs_mask: int | None = None, cs: int | None = None,
+              after_last: bool = False) -> Transfer:
+        """Clock one frame at the current boundary; the node gets it with the next step.
+        `after_last`: clock it CS_GAP_NS after the transfer before it ends instead (a
+        second frame in the same quantum, taken at the same tick)."""
         cs = self.cs if cs is None else cs
         mask = (1 << cs) if cs_mask is None else cs_mask
+        t_ns = max(self.t_ns, self.wire.busy_until + CS_GAP_NS) if after_last else self.t_ns
+        if t_ns >= self.t_ns + self.quantum_ns:
+            raise ValueError("no room for another transfer in this quantum")
         if not mosi:
             # CS low with no clock edge: nothing crosses the wire (bus/spi.py clocks 1…
             # bytes); the leg sees an empty frame, the master reads nothing
@@ -168,12 +175,12 @@ class Bench:
                 self.remote.receive(b"", self.t_ns)
                 self._at_boundary.append(x)
             return x
-        r = self.wire.transfer(cs, mosi, self.t_ns, cs_mask=mask)
+        r = self.wire.transfer(cs, mosi, t_ns, cs_mask=mask)
         try:
             st, err = self.codec.decode_response(self.leg, r.miso), ""
         except FrameError as e:
             st, err = None, str(e)
-        x = Transfer(len(self.monitor.transfers), self.t_ns, bytes(mosi), mask, r.miso, st, err,
+        x = Transfer(len(self.monitor.transfers), t_ns, bytes(mosi), mask, r.miso, st, err,
                      delivered=bool(r.cs_seen >> self.cs & 1))
         self.monitor.transfers.append(x)
         if x.delivered:

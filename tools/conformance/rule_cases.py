@@ -857,15 +857,19 @@ def _fmt(tau) -> str:
     return "(" + ", ".join(f"{t:+.3g}" for t in tau) + ") N·m"
 
 
-@case("P5.3.2", "touchdown from power-on: the foot already down, the first FOOT_TARGET, "
-                "20 mm below, is taken at the floor", fresh=True, also=("P8.6",))
+@case("P5.3.2", "touchdown from power-on: the foot already down for a second, the first "
+                "FOOT_TARGET, 20 mm below over 400 ms, is taken at the floor, not below it "
+                "(no target before it: none went down, the floor does not sink)",
+      fresh=True, also=("P8.6",))
 def case_touchdown_first_target(b: Bench, sb: Scoreboard, seed: int) -> None:
     x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
     b.stand.foot_contact = True
-    b.idle_ns(20 * MS)
+    b.idle_ns(1000 * MS)          # the watchdog is not armed before the first frame (P8.1)
     b.send(C.TorqueEnable())
-    x = b.send(C.FootTarget(x0, y0, z0 - 20.0, MOVE_MS))
-    _wait(b, 60)
+    # a sink of 5 mm/s over the second since the touchdown, capped by the 400 ms move,
+    # would allow 2 mm: a leg that counted a first target as having gone down sinks
+    x = b.send(C.FootTarget(x0, y0, z0 - 20.0, 400))
+    _wait(b, 450)
     _expect(sb, "the first FOOT_TARGET", b.answer(x), result=R.OK, flags_set=F.FOOT_CONTACT)
     sb.torque_below("taken at the floor", b.monitor.last_torque(), HOLD_MAX_NM)
     b.send(C.Hold())
@@ -1075,6 +1079,36 @@ def case_touchdown_at_target_height(b: Bench, sb: Scoreboard, seed: int) -> None
     _expect(sb, "the move's 400 ms run", b.answer(y), result=R.OK, flags_clear=F.MOVING)
     b.send(C.Hold())
     _set_foot(b, False)
+
+
+@case("P5.3.1", "two FOOT_TARGETs clocked in the same control tick (0 ms apart by the "
+                "leg's clock): both accepted, the second replaces the first and is no "
+                "stream: its segment ends at rest (kp 0: the clamp's torque is the seek "
+                "velocity)", also=("P5.3", "P1.5"))
+def case_two_targets_one_tick(b: Bench, sb: Scoreboard, seed: int) -> None:
+    q = CLAMP_DEG
+    a = foot_mm(b.leg, [v + STREAM_STEP_DEG for v in q])
+    c = foot_mm(b.leg, [v + 2 * STREAM_STEP_DEG for v in q])
+    _start(b)
+    _torque_on_holding(b)
+    b.send(C.SetGains(0.0, STREAM_KD, 0b111))
+    b.clock(b.request(C.FootTarget(*a, 40)))
+    x = b.clock(b.request(C.FootTarget(*c, 40)), after_last=True)      # the same quantum
+    b.idle_ns(45 * MS)
+    y = b.send(C.Nop())
+    _expect(sb, "the second target of the tick", b.answer(x), result=R.OK, seq=x.mosi[2])
+    _expect(sb, "the next frame", b.answer(y), result=R.OK, seq=y.mosi[2])
+    seg = [s.torque_nm for s in b.monitor.samples if x.t_ns < s.t_ns <= x.t_ns + 40 * MS]
+    for j in range(3):
+        tau = [t[j] for t in seg]
+        peak, end = max(tau), sum(tau[-3:-1]) / 2
+        if peak < PUSH_MIN_NM:
+            sb.fail(f"torque q{j + 1}: expected a push ≥ {PUSH_MIN_NM} N·m, peak {peak:.4g}")
+        else:
+            sb.true(f"torque q{j + 1} at the segment's end (no stream)", end <= 0.2 * peak,
+                    f"expected ≤ a fifth of its peak {peak:.3g} N·m (ends at rest), got {end:.3g}")
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+    b.send(C.Hold())
 
 
 # ---- P8.4: an overcurrent event latches its flag ---------------------------------------
