@@ -28,7 +28,8 @@ from mrowa.firmware.leg.servo import COUNTS_PER_RAD
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.frames import request_data_id
 from mrowa.tools.conformance.bench import Bench
-from mrowa.tools.conformance.leg_cases import (CASES, HOLD_MAX_NM, MOVE_MS, MS, PUSH_MIN_NM, Case,
+from mrowa.tools.conformance.leg_cases import (CASES, HOLD_MAX_NM, MOVE_MS, MS, PUSH_MIN_NM,
+                                               TARGET_DEG, Case,
                                                F, R, _corrupt, _joint_move, _jt_payload,
                                                _pushing, _torque_on_holding, case)
 from mrowa.tools.conformance.scoreboard import Scoreboard
@@ -1193,6 +1194,31 @@ def case_target_while_disabled_near(b: Bench, sb: Scoreboard, seed: int) -> None
     _pushing(b, sb, "0.14° target followed once enabled")
     b.send(C.Hold())
     b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+
+
+# (label, the target in degrees, move_ms, q2's sign): values a leg might confuse with the
+# position it enables at (the clamp's q2, +30°, is 341 encoder counts of 2π/4096)
+DISABLED_TARGET_ROWS = [
+    ("q2 mirrored to -30° (the clamp's +30° negated)", (CLAMP_DEG[0], -CLAMP_DEG[1], CLAMP_DEG[2]), 1000, -1),
+    ("move_ms 341 (the clamp's q2 in encoder counts)", TARGET_DEG, 341, 1),
+]
+
+
+@case("P5.5", "targets sent with torque off are followed once enabled whatever their "
+              "values: q2 to -30° from the clamp's +30°, and move_ms 341: q2 pushes its "
+              "target's way within 100 ms of TORQUE_ENABLE", also=("P5.3", "P5.4"))
+def case_targets_while_disabled(b: Bench, sb: Scoreboard, seed: int) -> None:
+    for label, q, move, sign in DISABLED_TARGET_ROWS:
+        _start(b)
+        b.send(C.JointTargets(*q, move))
+        x = b.send(C.TorqueEnable())
+        t0 = x.t_ns
+        _wait(b, 100)
+        push = max(s.torque_nm[1] * sign for s in b.monitor.samples if s.t_ns > t0)
+        sb.true(f"{label}: torque q2 within 100 ms of TORQUE_ENABLE", push >= PUSH_MIN_NM,
+                f"expected ≥ {PUSH_MIN_NM} N·m {'+' if sign > 0 else '-'} (the target "
+                f"followed, P5.5), got at most {push:+.4g}")
+        b.send(C.Hold())
 
 
 # ---- SET_GAINS: each mask bit alone, the gains' bounds (RESET does not restore gains) ----
