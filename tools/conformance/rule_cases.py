@@ -1181,6 +1181,28 @@ def case_joint_limit_beside_latches(b: Bench, sb: Scoreboard, seed: int) -> None
     b.send(C.Reset())
 
 
+@case("P8.4", "a joint-limit event between two frames latches at its tick: the clamp "
+              "2° past q1's high end for 3 ms of the 10 between two NOPs, back inside before "
+              "the second: its answer has JOINT_LIMIT set", also=("P6.5",))
+def case_joint_limit_between_frames(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    b.send(C.ClearFaults())
+    hi = math.degrees(geometry(b.leg).joint_ranges_rad[0][1])
+    x = b.send(C.Nop())
+    _expect(sb, "before the excursion", b.answer(x), result=R.OK, flags_clear=F.JOINT_LIMIT)
+    b.idle_ns(3 * MS)
+    b.stand.set_deg(hi + LIMIT_PAST_DEG, CLAMP_DEG[1], CLAMP_DEG[2])
+    b.idle_ns(3 * MS)
+    b.stand.set_deg(*CLAMP_DEG)
+    b.idle_ns(3 * MS)
+    y = b.send(C.Nop())
+    _expect(sb, "the first frame after a 3 ms excursion past q1's end", b.answer(y),
+            result=R.OK, flags_set=F.JOINT_LIMIT)
+    x = b.send(C.ClearFaults())
+    _expect(sb, "CLEAR_FAULTS inside the range", b.answer(x), result=R.OK,
+            flags_clear=F.JOINT_LIMIT)
+
+
 # ---- P5.5 with a target a fraction of a degree away ------------------------------------
 
 @case("P5.5", "a target 0.14° away, move_ms 1, sent with torque off is followed once "
