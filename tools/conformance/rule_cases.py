@@ -1243,6 +1243,44 @@ def case_targets_while_disabled(b: Bench, sb: Scoreboard, seed: int) -> None:
         b.send(C.Hold())
 
 
+# ---- P5.6.1: the gains to their last bit -----------------------------------------------
+
+LAST_BIT_KP_ERROR_DEG = 12.3          # 140 counts of 2π/4096: kp·e 139.45 or 140 steps
+LAST_BIT_KD_MOVE = (15.0, 27)         # q1 15° in 27 ms: the seek peaks near 150/16 count/ms
+LAST_BIT_MARGIN = 0.0025              # a step in 140 is 0.7 % of the drive
+
+
+def _gain_run(b: Bench, kp_raw: int, kd_raw: int, dq_deg: float, move_ms: int, span_ms: int):
+    """q1's torques over span_ms after a JOINT_TARGETS dq_deg on q1 with these raw gains."""
+    b.frame(b.raw(0x05, struct.pack(">HHB", kp_raw, kd_raw, 0b111)))
+    x = b.frame(b.request(C.JointTargets(CLAMP_DEG[0] + dq_deg, CLAMP_DEG[1], CLAMP_DEG[2],
+                                         move_ms)), period_ns=span_ms * MS)
+    tau = [s.torque_nm[0] for s in b.monitor.samples if x.t_ns < s.t_ns <= x.t_ns + span_ms * MS]
+    b.send(C.Hold())
+    b.send(C.Nop())
+    return tau
+
+
+@case("P5.6.1", "the gains count to their last bit: kp raw 255 (255/256) drives one step "
+                "less than raw 256 at a 140-count error (kd 0: q1's steady torque lower), "
+                "kd raw 255 less than 256 at the peak of a move's seek velocity (kp 0)",
+      also=("P5.6",))
+def case_gain_last_bit(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    b.send(C.TorqueEnable())
+    dq, ms = LAST_BIT_KD_MOVE
+    rows = (("kp", lambda r: _gain_run(b, r, 0, LAST_BIT_KP_ERROR_DEG, 1, 7)[-1]),
+            ("kd", lambda r: max(_gain_run(b, 0, r, dq, ms, ms))))
+    for name, measure in rows:
+        lower, one = measure(255), measure(256)
+        sb.true(f"{name} raw 255 against raw 256: q1's torque",
+                one > 0 and lower <= one * (1 - LAST_BIT_MARGIN),
+                f"expected {name} 255/256 to drive a step less than {name} 1 (≤ {1 - LAST_BIT_MARGIN:g} × "
+                f"{one:.4g} N·m), got {lower:.4g} N·m")
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+    b.send(C.Hold())
+
+
 # ---- SET_GAINS: each mask bit alone, the gains' bounds (RESET does not restore gains) ----
 
 @case("P5.6", "SET_GAINS: each joint-mask bit alone sets that joint's gains only; mask 0, "
