@@ -38,8 +38,9 @@ def test_the_builtin_node_passes_every_case_in_both_couplings(builtin_run):
     r = builtin_run
     failed = {c.name: c.messages for c in r.cases if not c.passed}
     assert set(failed) == set(KNOWN_BUILTIN_DEVIATIONS), failed
-    assert r.processes <= 5            # start-ups are few: one per power-on case (the first,
+    assert r.processes <= 7            # start-ups are few: one per power-on case (the first,
                                        # P8.6/P7.2/P10, touchdown_first_target, spec_cases)
+                                       # and one per P3.1 CRC row (crc_16_kermit, crc_32)
 
 
 def test_every_case_is_named_once_and_cites_a_spec_clause():

@@ -68,7 +68,11 @@ def test_the_list_shows_every_rule_case_with_its_clause(capsys):
 
 def test_the_gain_cases_run_after_every_case_that_needs_the_defaults():
     names = [c.name for c in leg_cases.CASES]
-    assert names[-1] == "set_gains_effect"
+    # the last case on the shared node; after it only the CRC rows, each on a node of its
+    # own (started with its CRC: power-on gains), so nothing meets the gains it leaves
+    last = names.index("set_gains_effect")
+    assert [c.name for c in leg_cases.CASES if c.crc is None][-1] == "set_gains_effect"
+    assert all(c.crc is not None for c in leg_cases.CASES[last + 1:])
     assert names.index("gains_mask_bits") > names.index("after_estop_reset")
 
 
