@@ -858,17 +858,17 @@ def _fmt(tau) -> str:
     return "(" + ", ".join(f"{t:+.3g}" for t in tau) + ") N·m"
 
 
-@case("P5.3.2", "touchdown from power-on: the foot already down for a second, the first "
+@case("P5.3.2", "touchdown from power-on: the foot already down for 0.3 s, the first "
                 "FOOT_TARGET, 20 mm below over 400 ms, is taken at the floor, not below it "
                 "(no target before it: none went down, the floor does not sink)",
       fresh=True, also=("P8.6",))
 def case_touchdown_first_target(b: Bench, sb: Scoreboard, seed: int) -> None:
     x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
     b.stand.foot_contact = True
-    b.idle_ns(1000 * MS)          # the watchdog is not armed before the first frame (P8.1)
+    b.idle_ns(300 * MS)           # the watchdog is not armed before the first frame (P8.1)
     b.send(C.TorqueEnable())
-    # a sink of 5 mm/s over the second since the touchdown, capped by the 400 ms move,
-    # would allow 2 mm: a leg that counted a first target as having gone down sinks
+    # a sink of 5 mm/s over the 0.3 s since the touchdown would allow 1.5 mm: a leg that
+    # counted a first target as having gone down sinks
     x = b.send(C.FootTarget(x0, y0, z0 - 20.0, 400))
     _wait(b, 450)
     _expect(sb, "the first FOOT_TARGET", b.answer(x), result=R.OK, flags_set=F.FOOT_CONTACT)
