@@ -18,6 +18,7 @@ from typing import Callable
 
 from mrowa.bus.faults import seed_for
 from mrowa.firmware.protocol import commands as C
+from mrowa.firmware.protocol.codec import Codec
 from mrowa.firmware.protocol.frames import DATA_BYTES, request_data_id
 from mrowa.tools.conformance.bench import FRAME_PERIOD_NS, Bench
 from mrowa.tools.conformance.scoreboard import Scoreboard
@@ -42,6 +43,7 @@ class Case:
     run: Callable[[Bench, Scoreboard, int], None]      # (bench, scoreboard, run seed)
     fresh: bool = False                                  # needs power-on state: a new process
     also: tuple[str, ...] = ()                           # further clauses it exercises
+    crc: str | None = None                               # run.json's CRC (P3.1): a node of its own
 
 
 CASES: list[Case] = []
@@ -86,10 +88,9 @@ def case_power_on(b: Bench, sb: Scoreboard, seed: int) -> None:
     sb.torque_zero("before any frame", b.monitor.last_torque())
     x = b.send(C.Nop())
     sb.response("response clocked with the first frame", x.status, result=R.NO_PREVIOUS,
-                crc_errors=0, rejects=0,
-                flags_clear=F.TORQUE_ENABLED | F.WATCHDOG | F.ESTOP | F.RX_ERROR)
+                crc_errors=0, rejects=0, flags_clear=F(0xFF))    # every joint inside its range
     sb.response("answer to the first frame", b.answer(x), result=R.OK,
-                flags_clear=F.TORQUE_ENABLED | F.WATCHDOG)
+                flags_clear=F.TORQUE_ENABLED | F.WATCHDOG | F.JOINT_LIMIT | F.OVERCURRENT)
     b.idle_ns(70 * MS)                   # armed by that first frame now (P8.1)
     x = b.send(C.Nop())
     b.send(C.Nop())
@@ -666,6 +667,56 @@ def case_set_gains_effect(b: Bench, sb: Scoreboard, seed: int) -> None:
     sb.response("answer to SET_GAINS", b.answer(x), result=R.OK, command=5)
     sb.torque_below("zero gains, target away from the clamp", b.monitor.last_torque(),
                     HOLD_MAX_NM)
+
+
+# ---- P3.1: the CRC run.json names, each on a node of its own ---------------------------
+
+# (case name, catalogue name): at the default's width another polynomial and bit order,
+# and another width (frame length 19, P3.1). Each row gets a node of its own,
+# started with run.json's `crc` (docs/node-link.md N1.2), and a codec of that CRC.
+CRC_ROWS = [("crc_16_kermit", "CRC-16/KERMIT"), ("crc_32", "CRC-32/ISO-HDLC")]
+
+
+def _crc_case(name: str):
+    def run(b: Bench, sb: Scoreboard, seed: int) -> None:
+        n = b.codec.frame_len
+        sb.equal(f"{name}: HELLO's frame length", n, b.node.hello.frame_len)
+        x = b.send(C.Nop())
+        sb.response(f"{name}: the power-on response (sealed with it)", x.status,
+                    result=R.NO_PREVIOUS, crc_errors=0, rejects=0)
+        x = b.send(C.TorqueEnable())
+        b.send(C.Hold())
+        sb.response(f"{name}: TORQUE_ENABLE", b.answer(x), result=R.OK, seq=x.mosi[2],
+                    flags_set=F.TORQUE_ENABLED)
+        # the default CRC's frame: another CRC field (CRC_ERROR), or another byte count
+        default = Codec()
+        other = default.encode_request(b.leg, b.seq, _joint_move())
+        x = b.frame(other)
+        want = R.CRC_ERROR if default.frame_len == n else R.LENGTH_ERROR
+        sb.response(f"{name}: a JOINT_TARGETS sealed with {default.crc.spec.name} "
+                    f"({default.frame_len} bytes)", b.answer(x), result=want,
+                    crc_errors=int(want is R.CRC_ERROR), rejects=int(want is R.LENGTH_ERROR),
+                    flags_clear=F.MOVING)
+        sb.torque_below(f"{name}: the other CRC's frame not applied", b.monitor.last_torque(),
+                        HOLD_MAX_NM)
+        x = b.frame(_corrupt(b.codec.encode_request(b.leg, b.seq, _joint_move()), 8 * n - 1))
+        sb.response(f"{name}: the last bit of its CRC field flipped", b.answer(x),
+                    result=R.CRC_ERROR, flags_clear=F.MOVING)
+        x = b.send(_joint_move())
+        b.send(C.Nop())
+        sb.response(f"{name}: JOINT_TARGETS (its own CRC)", b.answer(x), result=R.OK,
+                    flags_set=F.MOVING | F.RX_ERROR)
+        _pushing(b, sb, f"{name}: JOINT_TARGETS obeyed")
+        b.send(C.Hold())
+    return run
+
+
+# last: their nodes are their own, a case after them would need the default one again
+for _name, _crc in CRC_ROWS:
+    CASES.append(Case(_name, "P3.1", f"run.json names {_crc}: the node frames with it (HELLO's "
+                      "frame length, the power-on response, OK for its frames), a frame of the "
+                      "default CRC and a flipped CRC bit are rejected", _crc_case(_crc),
+                      also=("P4.2", "P4.3"), crc=_crc))
 
 
 # ---- the vectors file ----------------------------------------------------------------

@@ -24,10 +24,12 @@ from typing import Callable
 from mrowa.cluster import runsetup
 from mrowa.cluster.options import RunOptions
 from mrowa.firmware import kinematics
+from mrowa.firmware.leg.servo import COUNTS_PER_RAD
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.frames import request_data_id
 from mrowa.tools.conformance.bench import Bench
-from mrowa.tools.conformance.leg_cases import (CASES, HOLD_MAX_NM, MOVE_MS, MS, PUSH_MIN_NM, Case,
+from mrowa.tools.conformance.leg_cases import (CASES, HOLD_MAX_NM, MOVE_MS, MS, PUSH_MIN_NM,
+                                               TARGET_DEG, Case,
                                                F, R, _corrupt, _joint_move, _jt_payload,
                                                _pushing, _torque_on_holding, case)
 from mrowa.tools.conformance.scoreboard import Scoreboard
@@ -476,6 +478,30 @@ def case_watchdog_timing(b: Bench, sb: Scoreboard, seed: int) -> None:
     _start(b)
 
 
+@case("P8.2", "the watchdog holds the position measured when it fires, once: the clamp "
+              "then moved 1° away (kp 8), the leg pushes back towards where it timed out, "
+              "20 ms and 200 ms later, until a good frame", also=("P5.7",))
+def case_watchdog_holds_once(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    b.send(C.TorqueEnable())
+    b.send(C.SetGains(*WATCHDOG_GAINS, 0b111))
+    b.send(C.Hold())
+    b.idle_ns(70 * MS)                                # timed out at 50 ms: holding the clamp
+    sb.torque_below("timed out at the clamp", b.monitor.last_torque(), HOLD_MAX_NM)
+    b.stand.set_deg(*[v + WATCHDOG_PUSH_DEG for v in CLAMP_DEG])
+    for after_ms in (20, 180):
+        b.idle_ns(after_ms * MS)
+        sb.torque_towards(f"pushed 1° away, silent: {after_ms} ms on, back towards where it "
+                          f"timed out", b.monitor.last_torque(), (-1, -1, -1), PUSH_MIN_NM)
+    x = b.send(C.Hold())                              # a good frame: hold here now (P5.7)
+    b.send(C.Nop())
+    _expect(sb, "HOLD after the timeout", b.answer(x), result=R.OK, flags_set=F.WATCHDOG)
+    sb.torque_below("HOLD where the clamp is now", b.monitor.last_torque(), HOLD_MAX_NM)
+    b.stand.set_deg(*CLAMP_DEG)
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+    b.send(C.Hold())
+
+
 @dataclass(frozen=True)
 class Feed:
     name: str
@@ -832,15 +858,19 @@ def _fmt(tau) -> str:
     return "(" + ", ".join(f"{t:+.3g}" for t in tau) + ") N·m"
 
 
-@case("P5.3.2", "touchdown from power-on: the foot already down, the first FOOT_TARGET, "
-                "20 mm below, is taken at the floor", fresh=True, also=("P8.6",))
+@case("P5.3.2", "touchdown from power-on: the foot already down for 0.3 s, the first "
+                "FOOT_TARGET, 20 mm below over 400 ms, is taken at the floor, not below it "
+                "(no target before it: none went down, the floor does not sink)",
+      fresh=True, also=("P8.6",))
 def case_touchdown_first_target(b: Bench, sb: Scoreboard, seed: int) -> None:
     x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
     b.stand.foot_contact = True
-    b.idle_ns(20 * MS)
+    b.idle_ns(300 * MS)           # the watchdog is not armed before the first frame (P8.1)
     b.send(C.TorqueEnable())
-    x = b.send(C.FootTarget(x0, y0, z0 - 20.0, MOVE_MS))
-    _wait(b, 60)
+    # a sink of 5 mm/s over the 0.3 s since the touchdown would allow 1.5 mm: a leg that
+    # counted a first target as having gone down sinks
+    x = b.send(C.FootTarget(x0, y0, z0 - 20.0, 400))
+    _wait(b, 450)
     _expect(sb, "the first FOOT_TARGET", b.answer(x), result=R.OK, flags_set=F.FOOT_CONTACT)
     sb.torque_below("taken at the floor", b.monitor.last_torque(), HOLD_MAX_NM)
     b.send(C.Hold())
@@ -890,6 +920,198 @@ def case_streaming(b: Bench, sb: Scoreboard, seed: int) -> None:
     b.send(C.Hold())
 
 
+def _at_range_end(leg: int, j: int, high: bool) -> tuple[float, float, float]:
+    """A FOOT_TARGET (0.1 mm grid) whose IK puts joint j inside its range but past the
+    last whole encoder count (P8.4's rounding inward): at the range's end, reachable."""
+    g = geometry(leg)
+    lo, hi = g.joint_ranges_rad[j]
+    last = (math.floor(hi * COUNTS_PER_RAD) if high else math.ceil(lo * COUNTS_PER_RAD)) / COUNTS_PER_RAD
+    q = list(STREAM_END_BASE_DEG)
+    q[j] = math.degrees((hi if high else lo) + (last - (hi if high else lo)) / 2)
+    x, y, z = foot_mm(leg, q)
+    for d in sorted(((dx, dy) for dx in range(-3, 4) for dy in range(-3, 4)),
+                    key=lambda d: abs(d[0]) + abs(d[1])):
+        p = (round(x + d[0] / 10, 1), round(y + d[1] / 10, 1), z)
+        try:
+            qj = kinematics.ik(g, p)[j]
+        except kinematics.KinematicsError:
+            continue
+        if (qj > last) if high else (qj < last):
+            return p
+    raise ValueError(f"leg {leg}: no grid point past q{j + 1}'s last count")
+
+
+STREAM_END_BASE_DEG = (0.0, 30.0, -90.0)     # q2, q3 while q1 streams to an end of its range
+# (label, the range's high end?, the second target at the end? else 0.5° inside it)
+STREAM_END_ROWS = [("to q1's high end", True, True), ("to 0.5° inside q1's high end", True, False),
+                   ("to q1's low end", False, True), ("to 0.5° inside q1's low end", False, False)]
+
+
+@case("P5.3.1", "streaming to a range's end: a stream whose target puts a joint at an end "
+                "of its range (past its last whole count, P8.4) ends that joint's segment "
+                "at rest; one 0.5° inside ends at the chord velocity (kp 0: the clamp's "
+                "torque is the seek velocity)", also=("P5.3", "P8.4"))
+def case_streaming_to_range_end(b: Bench, sb: Scoreboard, seed: int) -> None:
+    lo, hi = (math.degrees(v) for v in geometry(b.leg).joint_ranges_rad[0])
+    for label, high, at_end in STREAM_END_ROWS:
+        bound, sign = (hi, 1) if high else (lo, -1)
+        base = list(STREAM_END_BASE_DEG)
+        _start(b)
+        b.stand.set_deg(bound - sign * 2 * STREAM_STEP_DEG, base[1], base[2])
+        _torque_on_holding(b)
+        b.send(C.SetGains(0.0, STREAM_KD, 0b111))
+        a = foot_mm(b.leg, [bound - sign * STREAM_STEP_DEG] + base[1:])
+        c = (_at_range_end(b.leg, 0, high) if at_end else
+             foot_mm(b.leg, [bound - sign * REACH_MARGIN_DEG] + base[1:]))
+        b.frame(b.request(C.FootTarget(*a, 40)), period_ns=10 * MS)
+        x = b.frame(b.request(C.FootTarget(*c, 40)), period_ns=45 * MS)
+        tau = [s.torque_nm[0] * sign for s in b.monitor.samples if x.t_ns < s.t_ns <= x.t_ns + 40 * MS]
+        peak, end = max(tau), sum(tau[-3:-1]) / 2
+        if peak < PUSH_MIN_NM:
+            sb.fail(f"{label}: torque q1: expected a push ≥ {PUSH_MIN_NM} N·m, peak {peak:.4g}")
+        elif at_end:
+            sb.true(f"{label}: torque q1 at the segment's end", end <= 0.2 * peak,
+                    f"expected ≤ a fifth of its peak {peak:.3g} N·m (ends at rest at the "
+                    f"range's end), got {end:.3g}")
+        else:
+            sb.true(f"{label}: torque q1 at the segment's end", end >= 0.5 * peak,
+                    f"expected ≥ half its peak {peak:.3g} N·m (a stream: the chord "
+                    f"velocity), got {end:.3g}")
+    b.stand.set_deg(*CLAMP_DEG)
+    _start(b)
+
+
+# (label, the streamed target's height above the touchdown in mm, a stream from the cut?)
+CUT_STREAM_ROWS = [("5 mm above the touchdown", 5.0, True), ("at the touchdown height", 0.0, False)]
+
+
+@case("P5.3.1", "a stream goes on from a touchdown's cut: the switch closes 10 ms into a "
+                "FOOT_TARGET 20 mm down (the move cut at the touchdown height), and 30 ms "
+                "after that target the next one, as a stream, ends at the chord velocity "
+                "from where the cut stopped the foot: up, for a target 5 mm above; at rest "
+                "(holding), for one at the touchdown height", also=("P5.3.2",))
+def case_stream_after_touchdown_cut(b: Bench, sb: Scoreboard, seed: int) -> None:
+    x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
+    for label, up_mm, stream in CUT_STREAM_ROWS:
+        _start(b)
+        _torque_on_holding(b)
+        b.send(C.SetGains(0.0, STREAM_KD, 0b111))
+        b.frame(b.request(C.FootTarget(x0, y0, z0 - 20.0, 100)), period_ns=10 * MS)
+        b.stand.foot_contact = True                    # debounced 5 ms on: the cut
+        b.idle_ns(20 * MS)
+        x = b.frame(b.request(C.FootTarget(x0, y0, z0 + up_mm, 40)), period_ns=45 * MS)
+        seg = [max(abs(t) for t in s.torque_nm) for s in b.monitor.samples
+               if x.t_ns < s.t_ns <= x.t_ns + 40 * MS]
+        peak, end = max(seg), sum(seg[-3:-1]) / 2
+        row = f"the target {label}, 30 ms after the cut one"
+        if stream:
+            sb.true(f"{row} (a stream from the cut): torque at the segment's end",
+                    end >= PUSH_MIN_NM and end >= 0.5 * peak,
+                    f"expected ≥ {PUSH_MIN_NM} N·m and ≥ half its peak {peak:.3g} N·m (the chord "
+                    f"velocity from where the cut stopped), got {end:.3g}")
+        else:
+            sb.true(f"{row} (no way to go from the cut): torque at the segment's end",
+                    end <= HOLD_MAX_NM, f"expected ≤ {HOLD_MAX_NM} N·m (at rest where the cut "
+                    f"stopped), got {end:.3g}")
+        b.send(C.Hold())
+        _set_foot(b, False)
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+
+
+RELAND_UP_MM = 5.0
+
+
+@case("P5.3.2", "after a touchdown's cut the foot target followed is the cut one: the "
+                "switch opens, the clamp rises 5 mm (the leg pushes back down towards it), "
+                "and the switch closes again there, with no new target: the leg stops at the "
+                "new touchdown (holding within 60 ms), it does not press on", also=("P5.3",))
+def case_touchdown_again_after_cut(b: Bench, sb: Scoreboard, seed: int) -> None:
+    x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
+    g = geometry(b.leg)
+    up = [math.degrees(v) for v in kinematics.ik(g, (x0, y0, z0 + RELAND_UP_MM))]
+    _start(b)
+    _torque_on_holding(b)
+    b.send(C.SetGains(*SINK_GAINS, 0b111))
+    b.frame(b.request(C.FootTarget(x0, y0, z0 - 20.0, 100)), period_ns=10 * MS)
+    b.stand.foot_contact = True                        # the cut: at z0, the clamp's height
+    _wait(b, 60)
+    sb.torque_below("cut at the first touchdown", b.monitor.last_torque(), HOLD_MAX_NM)
+    _set_foot(b, False)
+    b.stand.set_deg(*up)
+    _wait(b, 30)
+    sb.true(f"the clamp {RELAND_UP_MM:g} mm up, the switch open: joint torques",
+            max(abs(t) for t in b.monitor.last_torque()) >= PUSH_MIN_NM,
+            f"expected some joint to push ≥ {PUSH_MIN_NM} N·m back down towards the cut "
+            f"target, got {b.monitor.last_torque()}")
+    b.stand.foot_contact = True
+    _wait(b, 60)
+    sb.torque_below(f"the switch closed again {RELAND_UP_MM:g} mm up: stopped there",
+                    b.monitor.last_torque(), HOLD_MAX_NM)
+    b.send(C.Hold())
+    _set_foot(b, False)
+    b.stand.set_deg(*CLAMP_DEG)
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+    b.send(C.Hold())
+
+
+@case("P5.3.2", "a touchdown with the target followed exactly at its height is no cut: "
+                "standing, a FOOT_TARGET 20 mm down (400 ms, 5 mm sideways) is taken at the "
+                "floor; the switch opens and closes again where it was, 50 ms in: the move "
+                "goes on (MOVING 150 ms in), it is not replaced by the 30 ms stop",
+      also=("P6.5.1",))
+def case_touchdown_at_target_height(b: Bench, sb: Scoreboard, seed: int) -> None:
+    x0, y0, z0 = foot_mm(b.leg, CLAMP_DEG)
+    _start(b)
+    _torque_on_holding(b)
+    _set_foot(b, True)
+    x = b.send(C.FootTarget(x0 + 5.0, y0, z0 - 20.0, 400))   # taken at the floor's height
+    _wait(b, 30)
+    b.stand.foot_contact = False
+    _wait(b, 20)
+    b.stand.foot_contact = True                          # the same height: the same floor
+    _wait(b, 90)
+    y = b.send(C.Nop())
+    _expect(sb, "the target taken at the floor", b.answer(x), result=R.OK,
+            flags_set=F.MOVING | F.FOOT_CONTACT)
+    _expect(sb, "150 ms into the 400 ms move, after a touchdown at its height", b.answer(y),
+            result=R.OK, flags_set=F.MOVING | F.FOOT_CONTACT)
+    _wait(b, 300)
+    y = b.send(C.Nop())
+    _expect(sb, "the move's 400 ms run", b.answer(y), result=R.OK, flags_clear=F.MOVING)
+    b.send(C.Hold())
+    _set_foot(b, False)
+
+
+@case("P5.3.1", "two FOOT_TARGETs clocked in the same control tick (0 ms apart by the "
+                "leg's clock): both accepted, the second replaces the first and is no "
+                "stream: its segment ends at rest (kp 0: the clamp's torque is the seek "
+                "velocity)", also=("P5.3", "P1.5"))
+def case_two_targets_one_tick(b: Bench, sb: Scoreboard, seed: int) -> None:
+    q = CLAMP_DEG
+    a = foot_mm(b.leg, [v + STREAM_STEP_DEG for v in q])
+    c = foot_mm(b.leg, [v + 2 * STREAM_STEP_DEG for v in q])
+    _start(b)
+    _torque_on_holding(b)
+    b.send(C.SetGains(0.0, STREAM_KD, 0b111))
+    b.clock(b.request(C.FootTarget(*a, 40)))
+    x = b.clock(b.request(C.FootTarget(*c, 40)), after_last=True)      # the same quantum
+    b.idle_ns(45 * MS)
+    y = b.send(C.Nop())
+    _expect(sb, "the second target of the tick", b.answer(x), result=R.OK, seq=x.mosi[2])
+    _expect(sb, "the next frame", b.answer(y), result=R.OK, seq=y.mosi[2])
+    seg = [s.torque_nm for s in b.monitor.samples if x.t_ns < s.t_ns <= x.t_ns + 40 * MS]
+    for j in range(3):
+        tau = [t[j] for t in seg]
+        peak, end = max(tau), sum(tau[-3:-1]) / 2
+        if peak < PUSH_MIN_NM:
+            sb.fail(f"torque q{j + 1}: expected a push ≥ {PUSH_MIN_NM} N·m, peak {peak:.4g}")
+        else:
+            sb.true(f"torque q{j + 1} at the segment's end (no stream)", end <= 0.2 * peak,
+                    f"expected ≤ a fifth of its peak {peak:.3g} N·m (ends at rest), got {end:.3g}")
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+    b.send(C.Hold())
+
+
 # ---- P8.4: an overcurrent event latches its flag ---------------------------------------
 
 @case("P8.4", "an overcurrent event (the clamp stalled, pushing, until the firmware trips) "
@@ -917,6 +1139,70 @@ def case_overcurrent_latched(b: Bench, sb: Scoreboard, seed: int) -> None:
             flags_clear=F.OVERCURRENT | F.RX_ERROR, flags_set=F.TORQUE_ENABLED)
 
 
+# ---- P8.4: a joint-limit event beside the other latched flags ---------------------------
+
+LIMIT_PAST_DEG = 2.0          # the clamp this far past the high end of q1's range
+
+
+@case("P8.4", "a joint-limit event (the clamp set 2° past q1's high end, torque off) "
+              "beside RX_ERROR, WATCHDOG and ESTOP latched before it: every flag reads set "
+              "while the joint is there and after it is back, the stop still refuses a "
+              "motion; CLEAR_FAULTS away from the limit clears all but ESTOP",
+      also=("P6.5", "P8.5", "P5.11"))
+def case_joint_limit_beside_latches(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    b.send(C.TorqueEnable())
+    b.frame(b.raw(0x0B))                              # RX_ERROR
+    b.idle_ns(60 * MS)                                # WATCHDOG (the default 50 ms)
+    b.send(C.EmergencyStop())                         # ESTOP, torque off
+    latched = F.RX_ERROR | F.WATCHDOG | F.ESTOP
+    x = b.send(C.Nop())
+    _expect(sb, "before the limit", b.answer(x), result=R.OK, flags_set=latched,
+            flags_clear=F.JOINT_LIMIT | F.TORQUE_ENABLED)
+    hi = math.degrees(geometry(b.leg).joint_ranges_rad[0][1])
+    b.stand.set_deg(hi + LIMIT_PAST_DEG, CLAMP_DEG[1], CLAMP_DEG[2])
+    b.idle_ns(10 * MS)
+    x = b.send(C.Nop())
+    _expect(sb, f"q1 at {hi + LIMIT_PAST_DEG:.1f}° (past its end)", b.answer(x), result=R.OK,
+            flags_set=latched | F.JOINT_LIMIT, flags_clear=F.TORQUE_ENABLED)
+    x = b.send(_joint_move())
+    b.send(C.Nop())
+    _expect(sb, "JOINT_TARGETS at the limit, the stop latched", b.answer(x),
+            result=R.ESTOP_LATCHED, flags_set=latched | F.JOINT_LIMIT, flags_clear=F.MOVING)
+    sb.torque_zero("at the limit, the stop latched", b.monitor.last_torque())
+    b.stand.set_deg(*CLAMP_DEG)
+    b.idle_ns(10 * MS)
+    x = b.send(C.Nop())
+    _expect(sb, "back inside the range", b.answer(x), result=R.OK,
+            flags_set=latched | F.JOINT_LIMIT)
+    x = b.send(C.ClearFaults())
+    _expect(sb, "CLEAR_FAULTS back inside", b.answer(x), result=R.OK, flags_set=F.ESTOP,
+            flags_clear=F.JOINT_LIMIT | F.RX_ERROR | F.WATCHDOG)
+    b.send(C.Reset())
+
+
+@case("P8.4", "a joint-limit event between two frames latches at its tick: the clamp "
+              "2° past q1's high end for 3 ms of the 10 between two NOPs, back inside before "
+              "the second: its answer has JOINT_LIMIT set", also=("P6.5",))
+def case_joint_limit_between_frames(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    b.send(C.ClearFaults())
+    hi = math.degrees(geometry(b.leg).joint_ranges_rad[0][1])
+    x = b.send(C.Nop())
+    _expect(sb, "before the excursion", b.answer(x), result=R.OK, flags_clear=F.JOINT_LIMIT)
+    b.idle_ns(3 * MS)
+    b.stand.set_deg(hi + LIMIT_PAST_DEG, CLAMP_DEG[1], CLAMP_DEG[2])
+    b.idle_ns(3 * MS)
+    b.stand.set_deg(*CLAMP_DEG)
+    b.idle_ns(3 * MS)
+    y = b.send(C.Nop())
+    _expect(sb, "the first frame after a 3 ms excursion past q1's end", b.answer(y),
+            result=R.OK, flags_set=F.JOINT_LIMIT)
+    x = b.send(C.ClearFaults())
+    _expect(sb, "CLEAR_FAULTS inside the range", b.answer(x), result=R.OK,
+            flags_clear=F.JOINT_LIMIT)
+
+
 # ---- P5.5 with a target a fraction of a degree away ------------------------------------
 
 @case("P5.5", "a target 0.14° away, move_ms 1, sent with torque off is followed once "
@@ -930,6 +1216,69 @@ def case_target_while_disabled_near(b: Bench, sb: Scoreboard, seed: int) -> None
     _pushing(b, sb, "0.14° target followed once enabled")
     b.send(C.Hold())
     b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+
+
+# (label, the target in degrees, move_ms, q2's sign): values a leg might confuse with the
+# position it enables at (the clamp's q2, +30°, is 341 encoder counts of 2π/4096)
+DISABLED_TARGET_ROWS = [
+    ("q2 mirrored to -30° (the clamp's +30° negated)", (CLAMP_DEG[0], -CLAMP_DEG[1], CLAMP_DEG[2]), 1000, -1),
+    ("move_ms 341 (the clamp's q2 in encoder counts)", TARGET_DEG, 341, 1),
+]
+
+
+@case("P5.5", "targets sent with torque off are followed once enabled whatever their "
+              "values: q2 to -30° from the clamp's +30°, and move_ms 341: q2 pushes its "
+              "target's way within 100 ms of TORQUE_ENABLE", also=("P5.3", "P5.4"))
+def case_targets_while_disabled(b: Bench, sb: Scoreboard, seed: int) -> None:
+    for label, q, move, sign in DISABLED_TARGET_ROWS:
+        _start(b)
+        b.send(C.JointTargets(*q, move))
+        x = b.send(C.TorqueEnable())
+        t0 = x.t_ns
+        _wait(b, 100)
+        push = max(s.torque_nm[1] * sign for s in b.monitor.samples if s.t_ns > t0)
+        sb.true(f"{label}: torque q2 within 100 ms of TORQUE_ENABLE", push >= PUSH_MIN_NM,
+                f"expected ≥ {PUSH_MIN_NM} N·m {'+' if sign > 0 else '-'} (the target "
+                f"followed, P5.5), got at most {push:+.4g}")
+        b.send(C.Hold())
+
+
+# ---- P5.6.1: the gains to their last bit -----------------------------------------------
+
+LAST_BIT_KP_ERROR_DEG = 12.3          # 140 counts of 2π/4096: kp·e 139.45 or 140 steps
+LAST_BIT_KD_MOVE = (15.0, 27)         # q1 15° in 27 ms: the seek peaks near 150/16 count/ms
+LAST_BIT_MARGIN = 0.0025              # a step in 140 is 0.7 % of the drive
+
+
+def _gain_run(b: Bench, kp_raw: int, kd_raw: int, dq_deg: float, move_ms: int, span_ms: int):
+    """q1's torques over span_ms after a JOINT_TARGETS dq_deg on q1 with these raw gains."""
+    b.frame(b.raw(0x05, struct.pack(">HHB", kp_raw, kd_raw, 0b111)))
+    x = b.frame(b.request(C.JointTargets(CLAMP_DEG[0] + dq_deg, CLAMP_DEG[1], CLAMP_DEG[2],
+                                         move_ms)), period_ns=span_ms * MS)
+    tau = [s.torque_nm[0] for s in b.monitor.samples if x.t_ns < s.t_ns <= x.t_ns + span_ms * MS]
+    b.send(C.Hold())
+    b.send(C.Nop())
+    return tau
+
+
+@case("P5.6.1", "the gains count to their last bit: kp raw 255 (255/256) drives one step "
+                "less than raw 256 at a 140-count error (kd 0: q1's steady torque lower), "
+                "kd raw 255 less than 256 at the peak of a move's seek velocity (kp 0)",
+      also=("P5.6",))
+def case_gain_last_bit(b: Bench, sb: Scoreboard, seed: int) -> None:
+    _start(b)
+    b.send(C.TorqueEnable())
+    dq, ms = LAST_BIT_KD_MOVE
+    rows = (("kp", lambda r: _gain_run(b, r, 0, LAST_BIT_KP_ERROR_DEG, 1, 7)[-1]),
+            ("kd", lambda r: max(_gain_run(b, 0, r, dq, ms, ms))))
+    for name, measure in rows:
+        lower, one = measure(255), measure(256)
+        sb.true(f"{name} raw 255 against raw 256: q1's torque",
+                one > 0 and lower <= one * (1 - LAST_BIT_MARGIN),
+                f"expected {name} 255/256 to drive a step less than {name} 1 (≤ {1 - LAST_BIT_MARGIN:g} × "
+                f"{one:.4g} N·m), got {lower:.4g} N·m")
+    b.send(C.SetGains(*HARNESS_GAINS, 0b111))
+    b.send(C.Hold())
 
 
 # ---- SET_GAINS: each mask bit alone, the gains' bounds (RESET does not restore gains) ----
