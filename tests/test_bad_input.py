@@ -18,6 +18,7 @@ import json
 import socket
 import subprocess
 import sys
+import warnings
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -46,12 +47,14 @@ def cli(args: list[str], cwd) -> tuple[int, str]:
     and what it wrote on stderr. An exception it lets out fails the test, traceback and
     all, as the subprocess's would."""
     err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()), \
+            warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")      # a warning is a stray stderr line in a process
         try:
             code = main(args)
         except SystemExit as e:              # argparse's usage errors
             code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
-    return code, err.getvalue()
+    return code, err.getvalue() + "".join(f"warning: {w.message}\n" for w in said)
 
 
 def cli_process(args: list[str], cwd) -> tuple[int, str]:

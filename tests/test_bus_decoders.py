@@ -21,6 +21,8 @@ from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.codec import Codec, FrameError
 from mrowa.firmware.protocol.crc import CATALOGUE, computed_check
 
+pytestmark = pytest.mark.xdist_group("traced-run")    # the module's run made once, on one worker
+
 LUA = __import__("mrowa.bus.wireshark", fromlist=["x"]).__path__[0] + "/mrowa.lua"
 CRC_NAMES = [s.name for s in CATALOGUE]
 
@@ -38,7 +40,9 @@ def test_the_decoders_tables_are_the_packages():
     assert frames.RESULTS == {r.value: r.name for r in C.Result}
     assert frames.FLAGS == tuple(f.name for f in sorted(C.Flag, key=lambda f: f.value))
     lua = open(LUA, encoding="utf-8").read()
-    assert re.findall(r'\{"(CRC-[^"]+|none)", (\d+),', lua) == [(s.name, str(s.width)) for s in CATALOGUE]
+    rows = re.findall(r'\{"(CRC-[^"]+|none)", (\d+), (0x[0-9A-F]+|0), (0x[0-9A-F]+|0), (true|false), (0x[0-9A-F]+|0)\}', lua)
+    assert [(n, int(w), int(p, 0), int(i, 0), r == "true", int(x, 0)) for n, w, p, i, r, x in rows] == \
+        [(s.name, s.width, s.poly, s.init, s.refin, s.xorout) for s in CATALOGUE]
     for c in C.Cmd:
         assert f'[0x{c.value:02X}] = "{c.name}"' in lua
     for r in C.Result:
@@ -214,3 +218,27 @@ def test_tshark_reads_every_frame_of_the_pcap_as_the_log_has_it(traced_run, tmp_
             assert float(g["mrowa.req.x_mm"]) == pytest.approx(float(q["fields"]["x_mm"]))
             assert int(g["mrowa.req.move_ms"]) == int(q["fields"]["move_ms"])
     assert bad > 0
+
+
+@pytest.mark.needs_tool("tshark")
+def test_the_dissectors_crc_is_the_spec_s_for_a_reflected_32_bit_crc_with_either_bit_library(tmp_path):
+    """CRC-32/ISO-HDLC (reflected, 32 bits: the field LSB byte first, P3.3) at a BER that
+    spoils most frames, through Lua 5.2's bit32 and through Wireshark's BitOp (what a Lua
+    5.4 build has): both read every frame's CRC as frames.py does."""
+    from mrowa.cluster import inprocess
+    from mrowa.cluster.options import RunOptions
+    crc = "CRC-32/ISO-HDLC"
+    inprocess.run(RunOptions(duration_s=0.3, ber=1e-2, seed=3, crc=crc, out_dir=str(tmp_path), pcap=True))
+    rows = [json.loads(line) for line in (tmp_path / FRAMES_NAME).read_text().splitlines()]
+    want = ["\t".join(("1" if frames.request(bytes.fromhex(r["mosi"]), r["cs"] + 1, crc)["crc_ok"] else "0",
+                       "1" if frames.response(bytes.fromhex(r["miso"]), r["cs"] + 1, crc)["crc_ok"] else "0"))
+            if r["cs"] < 6 else "\t" for r in rows]
+    assert {"0\t0", "1\t1"} <= set(want)
+    no_bit32 = tmp_path / "no_bit32.lua"
+    no_bit32.write_text(f"bit32 = nil\ndofile({json.dumps(LUA)})\n")
+    for script in (LUA, str(no_bit32)):
+        p = subprocess.run([shutil.which("tshark"), "-X", f"lua_script:{script}", "-r", str(tmp_path / PCAP_NAME),
+                            "-T", "fields", "-e", "mrowa.req.crc_ok", "-e", "mrowa.rsp.crc_ok"],
+                           capture_output=True, text=True, timeout=600)
+        assert p.returncode == 0, p.stderr
+        assert p.stdout.splitlines() == want, script

@@ -111,6 +111,7 @@ def test_clean_traffic_is_all_clean_accepted_and_digest_reproduces():
         return w.ledger.totals(), w.digest()
 
     (tot, dig), (tot2, dig2) = run(), run()
+    assert tot2 == tot
     assert tot["all"] == {"clean-accepted": 240, "clean-rejected": 0, "corrupted-rejected": 0,
                           "corrupted-accepted": 0, "frames": 240}
     assert tot["leg 3"]["mosi"]["frames"] == 20

@@ -95,9 +95,9 @@ def test_turn_of_alpha_per_step_accumulates_to_n_alpha(n, alpha_deg):
 def test_a_lift_waits_for_the_touchdown_of_the_tripod_it_hands_over_to():
     stages = walk([gait.Step(gait.StepParams(0.0, 30.0))] * 4)
     lifts = 0
-    for st in stages:
-        for mv in st.moves:
-            if st.table_stage in (0, 2) and not mv.on_ground:     # the lifting tripod
+    for stage in stages:
+        for mv in stage.moves:
+            if stage.table_stage in (0, 2) and not mv.on_ground:     # the lifting tripod
                 lifts += 1
                 other = gait.EVEN_LEGS if gait.tripod_of(mv.leg) == 0 else gait.ODD_LEGS
                 assert mv.after_touchdown == other
@@ -122,7 +122,6 @@ def test_step_parameters_change_between_steps():
            gait.StepParams(20, 0), gait.StepParams(-10, 20)]
     stages = walk([gait.Step(p) for p in seq])
     # the body pose is the composition of each push's rigid motion
-    body = np.eye(3)
     pushes = [s for s in stages if s.push]
     assert [s.push for s in pushes] == [1, 2, 3, 4, 5]
     for s, p in zip(pushes, seq):

@@ -64,22 +64,23 @@ def test_a_long_gap_without_three_feet_marks_the_pose_untrusted():
 
 
 def test_with_the_imus_heading_the_feet_fix_the_translation_alone():
-    """Feet that slipped round as the body turned (the feet's fit would give 3°, the body
-    turned 5°): the IMU's heading is the pose's yaw; the feet place the body."""
+    """Feet that slipped round a little as the body turned (their fit would give 4.6°,
+    the body turned 5°; under slip_mm at their lever arms, so none is re-anchored): the
+    IMU's heading is the pose's yaw, and the feet, on their anchors, place the body."""
     odo = LegOdometry(LEGS)
     odo.update(0, {leg: (True, p) for leg, p in NEUTRAL.items()}, tilt=(0.0, 0.0), heading=0.0)
     world = {leg: odo.r @ p + odo.t for leg, p in NEUTRAL.items()}
     t1 = odo.t + np.array([0.0, 20.0, 0.0])
-    feet_seen = in_body(world, rot_zxy(math.radians(3), 0.0, 0.0), t1)
+    feet_seen = in_body(world, rot_zxy(math.radians(4.6), 0.0, 0.0), t1)
     for k in range(1, 4):
         odo.update(k * 20_000_000, {leg: (True, p) for leg, p in feet_seen.items()},
                    stance=range(1, 7), tilt=(0.0, 0.0), heading=math.radians(5))
     assert odo.pose()[5] == math.radians(5)
     assert np.allclose(odo.r, rot_zxy(math.radians(5), 0.0, 0.0), atol=1e-12)
-    # the translation is the held feet's mean under that rotation
-    held = sorted(odo.anchors)
-    want = np.mean([odo.anchors[k] - odo.r @ feet_seen[k] for k in held], axis=0)
+    assert all(np.array_equal(odo.anchors[k], world[k]) for k in world)     # none moved
+    want = np.mean([world[k] - odo.r @ feet_seen[k] for k in world], axis=0)
     assert np.allclose(odo.t, want, atol=1e-9)
+    assert np.linalg.norm(odo.t - t1) < 2.0       # the 0.4° between them, at the feet's mean
 
 
 def test_rpy_matches_the_worlds_convention():

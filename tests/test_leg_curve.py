@@ -1,7 +1,5 @@
 """The Hermite curve and the keypoint queue (firmware/leg/curve.py, motion.py)."""
 
-import math
-
 import pytest
 from hypothesis import given, settings, strategies as st
 

@@ -139,7 +139,7 @@ def test_a_command_before_the_imus_calibration_waits_for_it(tmp_path):
     """A turn due at 0.2 s, before the IMU's 50 standing readings (they begin at 0.32 s):
     the walk waits for them, so the heading starts at the start's. (Before, the walk set
     off uncalibrated at 1.2 s and the IMU calibrated at the next standing pause, taking
-    the turned heading for 0: 19° off from there on.)"""
+    the turned heading for 0, 19° off from there on.)"""
     sc = tmp_path / "turns.toml"
     sc.write_text('[scenario]\nduration_s = 6\n'
                   '[[commands]]\nat_s = 0.2\nturn_deg = 20.0\n'

@@ -201,3 +201,36 @@ def test_a_foot_that_floats_and_lands_again_is_anchored_anew():
         odo.update((2 + k) * TICK, feet, stance=set(range(1, 7)), tilt=tilt)
     assert odo.touchdowns == n + 1
     assert odo.anchors[3] - before == pytest.approx(np.array([0.0, -2.0, -0.35]) , abs=1e-9)
+
+
+def test_a_calibration_not_had_within_the_wait_is_never_had_later(tmp_path, monkeypatch):
+    """The walk waits at most 2 s for the IMU's calibration (docs/imu.md). Without it, the
+    run goes on with no attitude: standing still later, away from the start, the master
+    does not calibrate (it would take a turned heading for 0 and a slope for level)."""
+    from types import SimpleNamespace
+
+    from mrowa.cluster.master_node import build
+    from mrowa.cluster.options import RunOptions
+    from mrowa.firmware.master import walk
+    sc = tmp_path / "s.toml"
+    sc.write_text("[[commands]]\nat_s = 0.1\nwalk_mm = 30.0\n")
+    unit = build(RunOptions(scenario_path=str(sc)))
+    feed = SimpleNamespace(fitted=True, reading=None)
+    unit.imu = feed
+    level = np.eye(3)
+    # the feet never all report down: no reading counts towards the calibration
+    waited = []
+    for k in range(5, 200):
+        feed.reading = reading(k * TICK - 1_000_000, level)
+        waited.append(unit._attitude_tick(k * TICK))
+    first_go = waited.index(False)
+    assert all(waited[:first_go]) and not any(waited[first_go:])
+    # walking from 0.1 s + 2 s (the wait's bound), give or take a gait tick
+    assert (5 + first_go) * TICK == pytest.approx(2_100_000_000, abs=TICK)
+    # later the robot stands on all six feet, a command due: still no calibration
+    monkeypatch.setattr(unit, "_standing_up", lambda: (0.0, 0.0, 1.0))
+    unit.planner.pending.append(walk.Command(200 * TICK, walk.WALK, distance_mm=30.0, direction_deg=0.0))
+    for k in range(200, 400):
+        feed.reading = reading(k * TICK - 1_000_000, level)
+        assert unit._attitude_tick(k * TICK) is False
+    assert not unit.attitude.valid and unit.attitude_rpy() is None

@@ -5,7 +5,7 @@ import re
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, strategies as st
 
 from mrowa.firmware.protocol import codec as K
 from mrowa.firmware.protocol import commands as C

@@ -7,6 +7,11 @@
 
 local mrowa = Proto("mrowa", "MRÓWA position-packet protocol")
 
+-- Lua 5.2's bit32 where Wireshark has it, else Wireshark's own BitOp `bit` (Lua 5.4
+-- builds have no bit32); BitOp's results are signed 32-bit, so every byte taken out is
+-- masked to 0..255 and only equality against zero is asked of the rest
+local bitops = bit32 or bit
+
 local COMMANDS = {
   [0x00] = "NOP", [0x01] = "FOOT_TARGET", [0x02] = "JOINT_TARGETS", [0x03] = "TORQUE_ENABLE",
   [0x04] = "TORQUE_DISABLE", [0x05] = "SET_GAINS", [0x06] = "HOLD", [0x07] = "RESET",
@@ -80,8 +85,8 @@ end
 local function reflect(v, bits)
   local out = 0
   for _ = 1, bits do
-    out = bit32.bor(bit32.lshift(out, 1), bit32.band(v, 1))
-    v = bit32.rshift(v, 1)
+    out = bitops.bor(bitops.lshift(out, 1), bitops.band(v, 1))
+    v = bitops.rshift(v, 1)
   end
   return out
 end
@@ -89,29 +94,29 @@ end
 -- the CRC over data (a Lua string), bit by bit in the Williams model (refin = refout)
 local function crc_of(spec, data)
   local width, poly, init, refin, xorout = spec[2], spec[3], spec[4], spec[5], spec[6]
-  local mask = width == 32 and 0xFFFFFFFF or bit32.lshift(1, width) - 1
-  local top = bit32.lshift(1, width - 1)
+  local mask = width == 32 and 0xFFFFFFFF or bitops.lshift(1, width) - 1
+  local top = bitops.lshift(1, width - 1)
   local reg = init
   for i = 1, #data do
     local b = data:byte(i)
     if refin then b = reflect(b, 8) end
-    reg = bit32.bxor(reg, bit32.lshift(b, width - 8))
+    reg = bitops.bxor(reg, bitops.lshift(b, width - 8))
     for _ = 1, 8 do
-      if bit32.band(reg, top) ~= 0 then
-        reg = bit32.band(bit32.bxor(bit32.lshift(reg, 1), poly), mask)
+      if bitops.band(reg, top) ~= 0 then
+        reg = bitops.band(bitops.bxor(bitops.lshift(reg, 1), poly), mask)
       else
-        reg = bit32.band(bit32.lshift(reg, 1), mask)
+        reg = bitops.band(bitops.lshift(reg, 1), mask)
       end
     end
   end
   if refin then reg = reflect(reg, width) end
-  return bit32.band(bit32.bxor(reg, xorout), mask)
+  return bitops.band(bitops.bxor(reg, xorout), mask)
 end
 
 -- the CRC field in wire order (P3.3): MSB first unreflected, LSB first reflected
 local function crc_field(spec, data)
   local v, n, out = crc_of(spec, data), spec[2] / 8, {}
-  for i = n - 1, 0, -1 do out[#out + 1] = bit32.band(bit32.rshift(v, 8 * i), 0xFF) end
+  for i = n - 1, 0, -1 do out[#out + 1] = bitops.band(bitops.rshift(v, 8 * i), 0xFF) end
   if spec[5] then
     local r = {}
     for i = #out, 1, -1 do r[#r + 1] = out[i] end
@@ -164,7 +169,7 @@ local function response(tvb, tree, leg, spec)
   t:add(f.rsp_result, tvb(5, 1))
   local flags, names = tvb(6, 1):uint(), {}
   for b, name in ipairs(FLAG_BITS) do
-    if bit32.band(flags, bit32.lshift(1, b - 1)) ~= 0 then names[#names + 1] = name end
+    if bitops.band(flags, bitops.lshift(1, b - 1)) ~= 0 then names[#names + 1] = name end
   end
   t:add(f.rsp_flags, tvb(6, 1), #names > 0 and table.concat(names, "|") or "-")
   t:add(f.rsp_crc_errors, tvb(7, 1))

@@ -216,7 +216,7 @@ class CentralUnit:
             return True
         # the walk goes on without an attitude for the whole run: calibrated later, away
         # from the start, the estimate would take a turned heading for 0 and a slope for
-        # level (a turn at 0.2 s once left the heading 20° off for the rest of the run)
+        # level
         self._calibration_closed = True
         return False
 

@@ -8,7 +8,8 @@ import math
 from mrowa import geometry
 from mrowa.cli import Parser
 from mrowa.commands.common import (add_json, bounded, finite_float, format_table,
-                                   non_negative_int, output_file, positive_number, print_json)
+                                   non_negative_int, output_file, positive_number, print_json,
+                                   say_wrote)
 from mrowa.errors import InputError
 from mrowa.firmware import gait, kinematics, wave_gait
 from mrowa.scenario import MAX_LIFT_MM, MAX_OFFSET_MM, MAX_STAGE_MS
@@ -113,6 +114,8 @@ def run(args) -> int:
                                "alpha_z_deg": args.turn_deg, "offset_up_mm": args.lift},
                     "stages": [stage_json(s) for s in stages],
                     "body": {"x_mm": x, "y_mm": y, "heading_deg": math.degrees(th)}})
+        if args.plot:
+            say_wrote(args.plot, True)
         return 0
     rows = []
     for st in stages:
@@ -128,7 +131,7 @@ def run(args) -> int:
     print(f"after {args.steps} steps the body moved x = {x:.2f} mm, y = {y:.2f} mm, "
           f"heading {math.degrees(th):.2f}°")
     if args.plot:
-        print(f"wrote {args.plot}")
+        say_wrote(args.plot, args.json)
     return 0
 
 

@@ -8,7 +8,8 @@ import math
 
 from mrowa import geometry
 from mrowa.commands.common import (add_json, bounded, finite_float, format_table, leg_number,
-                                   output_file, positive_int, print_json, seed_value)
+                                   output_file, positive_int, print_json, say_wrote,
+                                   seed_value)
 from mrowa.errors import InputError
 from mrowa.firmware import kinematics
 from mrowa.firmware.leg.commands import MAX_MOVE_TIME_MS, MoveFoot, MoveJoints
@@ -169,6 +170,8 @@ def _stand_test(args) -> int:
         for m in per_joint:
             if m["overcurrent_tripped"]:
                 print(f"joint {m['joint']}: overcurrent trip, drive cut")
+    if args.plot:
+        say_wrote(args.plot, args.json)
     return 0
 
 
@@ -225,6 +228,8 @@ def _motor_test(args) -> int:
     else:
         print(f"motor test ({out['mode']}), supply {out['supply_v']:.2f} V through the L293D")
         print(format_table(["quantity", "model", "datasheet (servo's own driver)"], rows))
+    if args.plot:
+        say_wrote(args.plot, args.json)
     return 0
 
 
@@ -278,5 +283,3 @@ def _save(fig, path):
         fig.savefig(path, dpi=100)
     except OSError as e:
         raise InputError(f"argument --plot: cannot write {path!r}: {e.strerror}") from None
-    import sys
-    print(f"wrote {path}", file=sys.stderr)      # stdout is the table, or the --json
