@@ -78,6 +78,27 @@ def test_ge_point_writes_a_scenario_with_the_fault(tmp_path):
         ke.ge_scenario_text(str(base), ge)
 
 
+def test_a_point_is_the_same_run_on_the_twin_and_on_the_eight_processes(tmp_path):
+    """--engine twin (the default) and --engine cluster: the same point, the same digest
+    and the same figures; each row names its engine. With faults on the wire (BER 1e-3)
+    so the digest covers corrupted frames too, and a Gilbert–Elliott point so the
+    scenario file the point writes reaches both."""
+    flat = tmp_path / "flat.toml"
+    flat.write_text("[[commands]]\nat_s = 0.2\nwalk_mm = 60.0\n")
+    ge = {"p_good_to_bad": 1e-3, "p_bad_to_good": 0.1, "ber_good": 0.0, "ber_bad": 0.05}
+    for extra in ({"channel": "bsc", "ber": 1e-3}, {"channel": "ge", "ge": ge}):
+        p = {"crc": "CRC-16/EN-13757", "seed": 3, "duration": 2.0, "scenario": str(flat), **extra}
+        twin = ke.cluster_point({**p, "engine": "twin"})
+        procs = ke.cluster_point({**p, "engine": "cluster"})
+        assert (twin["engine"], procs["engine"]) == ("twin", "cluster")
+        assert twin["digest"] == procs["digest"] and twin["frames"] > 0
+        same = {k for k in twin if k not in ("engine", "rtf")}
+        assert {k: twin[k] for k in same} == {k: procs[k] for k in same}
+    assert ke.make_points(["none"], [1e-3], [1], 1.0, None, None)[0]["engine"] == "twin"
+    with pytest.raises(InputError, match="engine"):
+        ke.cluster_point({**p, "engine": "abacus"})
+
+
 def test_this_checkouts_mrowa_run_has_the_sweep_flags():
     ok, why = ke.mrowa_run_supports_sweep()
     assert ok, why

@@ -198,6 +198,10 @@ def register(sub) -> None:
     k.add_argument("--duration", type=sim_seconds, default=20.0,
                    help="simulated seconds per run (at most 86400, a day)")
     k.add_argument("--plot", metavar="PNG", help="write the summary plots")
+    k.add_argument("--engine", choices=("twin", "cluster"), default="twin",
+                   help="each point on the in-process twin (the default: the eight processes' "
+                        "run bit for bit, in the sweep's worker) or as the eight processes of "
+                        "`mrowa run`")
     _add_parallel(k)
     add_json(k)
     k.set_defaults(func=run_cluster)
@@ -336,7 +340,8 @@ def run_cluster(args) -> int:
     if not ok:
         raise InputError(f"experiment cluster needs the cluster's `mrowa run` (issue 5): {why}")
     points = ke.make_points(crcs, bers, seeds, args.duration,
-                            str(Path(args.scenario).resolve()) if args.scenario else None, ge)
+                            str(Path(args.scenario).resolve()) if args.scenario else None, ge,
+                            engine=args.engine)
     rep = sweep.run_sweep(ke.cluster_point, points, Path(args.out) if args.out else None,
                           jobs=args.jobs, scheduler=args.scheduler,
                           progress=not (args.no_progress or args.json), desc="experiment cluster")

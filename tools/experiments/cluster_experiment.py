@@ -85,10 +85,39 @@ def summarise(run: dict) -> dict[str, Any]:
                                                     for p in run.get("problems", []))}
 
 
+ENGINES = ("twin", "cluster")
+
+
+def twin_runner(argv: list[str]) -> dict:
+    """The run `mrowa_run_argv` names, on the in-process twin (mrowa/cluster/inprocess.py):
+    the eight processes' run bit for bit, the same digest, in this one process, which a
+    sweep's worker already is. The summary as `mrowa run --json` gives it (a run that
+    ends early, a fall or a halt, is a result, as the subprocess's exit 1 is)."""
+    import time
+    from mrowa.cluster import inprocess
+    from mrowa.cluster.options import RunOptions
+    a = argv[4:]                             # after `python -m mrowa run`
+    scenario = a.pop(0) if a and not a[0].startswith("--") else None
+    valued = ("--seed", "--crc", "--duration", "--ber")
+    flags = {k: a[i + 1] for i, k in enumerate(a) if k in valued}
+    t0 = time.monotonic()
+    r = inprocess.run(RunOptions(scenario_path=scenario, seed=int(flags["--seed"]), crc=flags["--crc"],
+                                 duration_s=float(flags["--duration"]),
+                                 ber=float(flags["--ber"]) if "--ber" in flags else None))
+    wall = time.monotonic() - t0
+    r["wall_s"] = wall
+    r["rtf"] = r["sim_s"] / wall if wall > 0 else 0.0
+    return r
+
+
 def cluster_point(params: dict, runner: Runner | None = None) -> dict[str, Any]:
     """One cluster run. params: crc, channel ("bsc" with ber | "ge" with ge), seed,
-    duration, scenario (path or None)."""
-    runner = runner or subprocess_runner
+    duration, scenario (path or None), engine ("twin", the default, or "cluster": the
+    eight processes of `mrowa run`)."""
+    engine = params.get("engine", "twin")
+    if engine not in ENGINES:
+        raise InputError(f"engine {engine!r}: one of {', '.join(ENGINES)}")
+    runner = runner or (twin_runner if engine == "twin" else subprocess_runner)
     scenario = params.get("scenario")
     tmp = None
     try:
@@ -102,12 +131,12 @@ def cluster_point(params: dict, runner: Runner | None = None) -> dict[str, Any]:
         if tmp:
             os.unlink(tmp)
     return {"crc": params["crc"], "channel": params.get("channel", "bsc"),
-            "ber": params.get("ber"), "seed": params["seed"], **summarise(run)}
+            "ber": params.get("ber"), "seed": params["seed"], "engine": engine, **summarise(run)}
 
 
 def make_points(crcs: list[str], bers: list[float], seeds: list[int], duration: float,
-                scenario: str | None, ge: dict | None) -> list[dict]:
-    base = {"duration": duration, "scenario": scenario}
+                scenario: str | None, ge: dict | None, engine: str = "twin") -> list[dict]:
+    base = {"duration": duration, "scenario": scenario, "engine": engine}
     if ge is not None:
         return [{**base, "crc": c, "channel": "ge", "ge": ge, "seed": s}
                 for c in crcs for s in seeds]
