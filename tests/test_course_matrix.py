@@ -36,6 +36,13 @@ def test_a_row_is_the_run_it_names(tmp_path):
     again = run_tool("--start-mm", "0,15", "--duration-s", "2", "--out", str(out), "--json")
     assert again.returncode == 0 and json.loads(again.stdout)["runs"] == doc["runs"]
     assert len(out.read_text().splitlines()) == 2
+    # the eight processes give the twin's row, digest and all; each row names its engine
+    procs = run_tool("--start-mm", "15", "--duration-s", "2", "--engine", "cluster", "--json")
+    assert procs.returncode == 0, procs.stderr
+    row = json.loads(procs.stdout)["runs"][0]
+    assert (row["engine"], rows[15.0]["engine"]) == ("cluster", "twin")
+    assert {k: v for k, v in row.items() if k != "engine"} == \
+        {k: v for k, v in rows[15.0].items() if k != "engine"}
 
 
 @pytest.mark.parametrize("args, name", [
@@ -47,6 +54,7 @@ def test_a_row_is_the_run_it_names(tmp_path):
     (("--duration-s", "0"), "--duration-s"),
     (("--jobs", "two"), "--jobs"),
     (("--coupling", "loose"), "--coupling"),
+    (("--engine", "abacus"), "--engine"),
     (("--window-ms", "0"), "--window-ms"),
     (("--coupling", "tight", "--window-ms", "5"), "--window-ms"),
 ])

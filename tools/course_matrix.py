@@ -2,7 +2,8 @@
 
     python -m mrowa.tools.course_matrix [--start-mm=-20,-10,0,10,20] [--seeds 1,2]
                                         [--coupling windowed|tight] [--window-ms W]
-                                        [--duration-s S] [--jobs N] [--out FILE] [--json]
+                                        [--duration-s S] [--engine twin|cluster] [--jobs N]
+                                        [--out FILE] [--json]
 
 One run of the course is one trajectory of a chaotic system: a foot that lands a few
 millimetres nearer the step's edge changes the rest of the walk. A change to the gait or
@@ -10,7 +11,8 @@ the firmware is therefore judged over a matrix of runs. Each start moves the rob
 the walk (+Y) before it sets off, which moves every foothold relative to the step and the
 ramp; each seed changes the sensor noise and the switch bounce.
 
-Every run is the in-process twin, which gives the eight-process run's digest bit for bit
+Every run is the in-process twin (or, with --engine cluster, the eight processes of
+`mrowa run`), which gives the eight-process run's digest bit for bit
 (tests/test_cluster.py), so a row is reproduced by `mrowa run` on a scenario holding the
 same `[start] y_mm` and `--seed` (and the `[cluster]` coupling the matrix ran in: windowed
 at the default window unless --coupling / --window-ms say otherwise). The runs go through the experiments' sweep runner
@@ -55,9 +57,20 @@ def course_point(params: dict) -> dict:
         path = Path(d) / f"start_{params['start_mm']:+g}mm.toml"
         path.write_text(f"[start]\ny_mm = {float(params['start_mm'])!r}\n"
                         + (f"[cluster]\n{cluster}" if cluster else ""))
-        r = inprocess.run(RunOptions(scenario_path=str(path), seed=params["seed"],
-                                     duration_s=params.get("duration_s")))
-    return {k: r[k] for k in ROW_FIELDS}
+        engine = params.get("engine", "twin")
+        if engine == "twin":
+            r = inprocess.run(RunOptions(scenario_path=str(path), seed=params["seed"],
+                                         duration_s=params.get("duration_s")))
+        elif engine == "cluster":          # the eight processes of `mrowa run`
+            from mrowa.tools.experiments.cluster_experiment import subprocess_runner
+            argv = [sys.executable, "-m", "mrowa", "run", str(path), "--seed", str(params["seed"]),
+                    "--json", "--no-progress"]
+            if params.get("duration_s") is not None:
+                argv += ["--duration", repr(float(params["duration_s"]))]
+            r = subprocess_runner(argv)
+        else:
+            raise InputError(f"engine {engine!r}: one of twin, cluster")
+    return {**{k: r[k] for k in ROW_FIELDS}, "engine": engine}
 
 
 def parse_starts(text: str, arg: str = "--start-mm") -> list[float]:
@@ -91,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="windowed coupling's window, ms (default: the scenario's)")
     p.add_argument("--duration-s", type=positive_number("s"), default=None,
                    help="simulated seconds per run (default: the scenario's)")
+    p.add_argument("--engine", choices=("twin", "cluster"), default="twin",
+                   help="each run on the in-process twin (the default) or as the eight "
+                        "processes of `mrowa run`: the same digest either way")
     p.add_argument("--jobs", type=non_negative_int, default=0, help="worker processes (0: one per CPU)")
     p.add_argument("--out", default=None, help="JSON-lines results file (resumable)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -109,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
         points = [{**pt, "window_ms": args.window_ms} for pt in points]
     if args.duration_s is not None:
         points = [{**pt, "duration_s": args.duration_s} for pt in points]
+    if args.engine != "twin":
+        points = [{**pt, "engine": args.engine} for pt in points]
     try:
         rep = sweep.run_sweep(course_point, points, Path(args.out) if args.out else None,
                               jobs=args.jobs, progress=not args.json and sys.stderr.isatty(),
