@@ -1,0 +1,64 @@
+"""Sweeps (issue 20): `experiment cluster`'s points at 1 and 2 local workers and through a
+local Dask cluster of 2 workers, on the in-process twin, and at 1 worker on the eight
+processes; the configurations interleaved, round by round, so a loaded machine slows
+them alike.
+
+Targets: 2 workers >= 1.8x one (local pool and Dask), twin engine; the twin-engine sweep
+>= 1.5x the cluster-engine sweep at one worker.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+
+from mrowa.tools.experiments import cluster_experiment as ke
+from mrowa.tools.experiments import sweep
+
+POINTS = 8                    # seeds 1..8 of one (CRC, BER) point
+DURATION_S = 2.0              # simulated seconds a run: start-up and the walk's first steps
+ROUNDS = 2
+
+
+def _points(engine: str) -> list[dict]:
+    return ke.make_points(["CRC-16/EN-13757"], [1e-3], list(range(1, POINTS + 1)), DURATION_S,
+                          None, None, engine=engine)
+
+
+def _timed(engine: str, jobs: int = 1, scheduler: str | None = None) -> float:
+    t = time.perf_counter()
+    rep = sweep.run_sweep(ke.cluster_point, _points(engine), None, jobs=jobs, scheduler=scheduler)
+    dt = time.perf_counter() - t
+    if rep.failed:
+        raise RuntimeError(f"a sweep point failed: {rep.failed[0]['error']}")
+    return dt
+
+
+def run():
+    import dask
+    import distributed
+    walls: dict[str, list[float]] = {"twin, 1 worker": [], "twin, 2 workers": [],
+                                     "twin, Dask 2 workers": [], "cluster, 1 worker": []}
+    with tempfile.TemporaryDirectory(prefix="mrowa-bench-dask-") as scratch, \
+            dask.config.set({"temporary-directory": scratch}), \
+            distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                     host="127.0.0.1", scheduler_port=0,
+                                     dashboard_address=None) as cluster:
+        ke.cluster_point(_points("twin")[0])                  # warm this process's imports
+        _timed("twin", 2)                                     # and the pool's
+        for _ in range(ROUNDS):
+            walls["twin, 1 worker"].append(_timed("twin", 1))
+            walls["twin, 2 workers"].append(_timed("twin", 2))
+            walls["twin, Dask 2 workers"].append(_timed("twin", scheduler=cluster.scheduler_address))
+            walls["cluster, 1 worker"].append(_timed("cluster", 1))
+    med = {k: statistics.median(v) for k, v in walls.items()}
+    rows = [(f"{POINTS} points of {DURATION_S:g} s, {k}", v, "s", f"median of {ROUNDS}")
+            for k, v in med.items()]
+    rows.append(("speed-up, 2 local workers against 1 (twin)", med["twin, 1 worker"] / med["twin, 2 workers"],
+                 "x", "target >= 1.8"))
+    rows.append(("speed-up, Dask 2 workers against 1 (twin)",
+                 med["twin, 1 worker"] / med["twin, Dask 2 workers"], "x", "target >= 1.8"))
+    rows.append(("twin engine against the eight processes, 1 worker",
+                 med["cluster, 1 worker"] / med["twin, 1 worker"], "x", "target >= 1.5"))
+    return rows
