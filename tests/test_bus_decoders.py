@@ -111,6 +111,17 @@ def test_any_response_reads_as_the_codec_wrote_it(leg, seq, result, flags, count
     assert [d["fields"][f"q{k}_deg"] for k in (1, 2, 3)] == [f"{v / 100:.2f}" for v in q]
     names = [f.name for f in C.Flag if flags & f.value]
     assert set(d["fields"]["flags"].split("|")) == (set(names) or {"-"})
+    # the master's other checks (P4.8), as the codec makes them
+    other = leg % 6 + 1
+    wrong_echo = codec.encode_response(other, C.Status(seq, other, 1, result, C.Flag(flags), 0, 0, q))
+    d2 = frames.response(wrong_echo, other)
+    assert d2["problem"] is None                 # its own leg's: fine
+    forged = bytearray(wrong_echo[:15])
+    forged[3] = leg                              # a leg echo that is not the data ID's leg
+    forged = codec.seal(0xB0 + other, bytes(forged))
+    assert "leg echo" in frames.response(forged, other)["problem"]
+    with pytest.raises(FrameError):
+        codec.decode_response(other, forged)
 
 
 # -- a run with bit errors, read back by sigrok-cli and tshark --------------------------

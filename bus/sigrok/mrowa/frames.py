@@ -5,6 +5,7 @@ codec (firmware/protocol/), frame by frame."""
 
 VERSION = 0x01
 DATA_BYTES = 15
+STATUS_LEN = 11               # a response's length field (P2.1)
 
 # P3.1: name -> (width, poly, init, refin, refout, xorout), the catalogue's
 CRCS = {
@@ -159,6 +160,13 @@ def response(frame, leg, crc=DEFAULT_CRC):
         f["rejects"] = str(frame[8])
         for k in range(3):
             f["q%d_deg" % (k + 1)] = _number(_signed(frame[9 + 2 * k], frame[10 + 2 * k], "h"), 100)
+        if crc_ok and problem is None:           # the master's other checks (P4.8)
+            if frame[1] != STATUS_LEN:
+                out["problem"] = "length field %d, not %d" % (frame[1], STATUS_LEN)
+            elif frame[3] != leg:
+                out["problem"] = "leg echo %d, not %d" % (frame[3], leg)
+            elif frame[5] not in RESULTS:
+                out["problem"] = "result code 0x%02X undefined" % frame[5]
     out["text"] = _line(out)
     return out
 
