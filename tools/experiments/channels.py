@@ -48,7 +48,7 @@ def bsc_sparse(rng: np.random.Generator, frames: int, n: int, p: float
             need = max(16, need // 8)
         pos = np.concatenate(chunks)
         pos = pos[:np.searchsorted(pos, total)]
-    return pos // n, pos % n
+    return np.divmod(pos, n)          # frame and bit in one pass (// and % are two)
 
 
 def sparse_to_packed(frames_idx: np.ndarray, bits: np.ndarray, frames: int, n: int
