@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test test-slow test-all bench mutation clean
+.PHONY: run test test-slow test-all bench figures mutation clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -24,6 +24,10 @@ test-slow: $(STAMP)
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -m ''
+
+# the docs' figure blocks re-made by the code that makes them (tools/figures.py)
+figures: $(STAMP)
+	$(BIN)/python -m mrowa.tools.figures
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
