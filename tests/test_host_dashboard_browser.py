@@ -34,7 +34,11 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
 HANG_MS = 600_000           # a hang guard, not a bound: the run's end fails the test first
 AGREE_DEG = 2.0             # estimate vs truth, roll, pitch and yaw
 TURNED_DEG = 15.0           # turn left: the heading up by this (a drive chunk turns 20°)
-STILL_MM, STILL_DEG = 1.0, 0.5   # stopped: what the body may move over a second (truth)
+# stopped: what the body may move over the second after the page says so (the truth).
+# The last tripod is still landing then, so the body settles by a millimetre or two
+# (1.4 mm seen on a loaded machine, where the page reads the stop earlier in the step);
+# walking it moves 15-25 mm a second, turning 5° or more
+STILL_MM, STILL_DEG = 3.0, 0.5
 SETTLE_MM, SETTLE_DEG = 12.0, 2.0   # and its estimate: the leg odometry re-anchors the
                             # last feet down after the walk's end (up to 6.4 mm, 0.55° seen with
                             # the truth still: where the stop lands in the step varies, the
