@@ -1,10 +1,14 @@
 """`make figures` (tools/figures.py): every figure block in docs/ is one the tool makes,
 and a deterministic figure comes back byte for byte; a block that differs is rewritten,
-and --check names it."""
+and --check names it; a measurement's output is kept while the source is the same and
+re-measured when it moved; the tables read the commands' JSON as they print it."""
 
+import json
 import re
 import shutil
 from pathlib import Path
+
+import pytest
 
 from mrowa.tools import figures
 
@@ -41,7 +45,7 @@ def test_a_block_that_differs_is_named_by_check_and_rewritten_by_the_tool(tmp_pa
     doc = tmp_path / "docs" / "experiments.md"
     shutil.copy(DOCS / "experiments.md", doc)
     monkeypatch.setitem(figures.FIGURES, "exact-weights", figures.Figure(
-        "docs/experiments.md", lambda: "| a | b |\n|---|---|\n| 1 | 2 |\n", "a stand-in"))
+        "docs/experiments.md", lambda out: "| a | b |\n|---|---|\n| 1 | 2 |\n", "a stand-in"))
     assert figures.remake(["exact-weights"], check=True, root=tmp_path) == ["exact-weights"]
     assert doc.read_bytes() == (DOCS / "experiments.md").read_bytes()       # --check writes nothing
     assert figures.remake(["exact-weights"], root=tmp_path) == ["exact-weights"]
@@ -49,3 +53,58 @@ def test_a_block_that_differs_is_named_by_check_and_rewritten_by_the_tool(tmp_pa
     assert "<!-- figure exact-weights: python -m mrowa.tools.figures exact-weights -->\n| a | b |\n" in text
     assert figures.remake(["exact-weights"], check=True, root=tmp_path) == []   # now the same
     assert figures.main(["nosuch"]) == 2
+
+
+def test_every_measurement_is_a_command_of_the_repo_and_every_figure_names_its_own():
+    for name, fig in figures.FIGURES.items():
+        assert all(m in figures.MEASUREMENTS for m in fig.needs), name
+    used = {m for f in figures.FIGURES.values() for m in f.needs}
+    assert used == set(figures.MEASUREMENTS)
+    for name, m in figures.MEASUREMENTS.items():
+        # one CPU-bound process each, so --jobs says how many cores make figures takes
+        assert m.argv[m.argv.index("--jobs") + 1] == "1", name
+
+
+def test_a_measurement_is_kept_while_the_source_is_the_same_and_redone_when_it_moved(tmp_path, monkeypatch):
+    root = tmp_path / "repo"
+    (root / "tools").mkdir(parents=True)
+    (root / "tools" / "thing.py").write_text("A = 1\n")
+    m = figures.Measurement(("mrowa", "experiment", "crc", "--exact-only", "--crc", "CRC-8/SMBUS",
+                             "--ber", "1e-3", "--jobs", "1", "--json"))
+    monkeypatch.setitem(figures.MEASUREMENTS, "tiny", m)
+    first = figures.outputs(["tiny"], 1, root)["tiny"]
+    assert json.loads(first)[0]["hd"] == 2
+    out, meta = root / figures.RESULTS / "tiny.out", root / figures.RESULTS / "tiny.meta.json"
+    assert json.loads(meta.read_text())["done"] is True
+    out.write_text("kept\n")                         # the kept output is what comes back
+    assert figures.outputs(["tiny"], 1, root)["tiny"] == "kept\n"
+    (root / "tools" / "thing.py").write_text("A = 2\n")   # the source moved: measured again
+    assert figures.outputs(["tiny"], 1, root)["tiny"] == first
+
+
+def test_a_measurement_that_fails_names_its_command(tmp_path, monkeypatch):
+    monkeypatch.setitem(figures.MEASUREMENTS, "bad", figures.Measurement(
+        ("mrowa", "experiment", "crc", "--crc", "NO-SUCH-CRC", "--jobs", "1")))
+    with pytest.raises(RuntimeError, match=r"figure measurement bad \(mrowa experiment crc --crc NO-SUCH-CRC.*exited 2"):
+        figures.outputs(["bad"], 1, tmp_path)
+
+
+def _run(**k):
+    base = {"sim_s": 180.0, "distance_m": 2.369, "heading_deg": 0.22, "falls": 0, "body_rise_mm": 125.8,
+            "min_stability_margin_mm": -6.0, "stability_ticks": 9001, "stability_ticks_below_zero": 119,
+            "problems": [], "digest": "7688c4f0aabbccdd"}
+    return {**base, **k}
+
+
+def test_the_course_matrix_table_says_up_stalled_and_fell_with_the_docs_minus():
+    tight = {"runs": [_run(start_mm=-10.0, seed=1), _run(start_mm=0.0, seed=1, body_rise_mm=20.0, distance_m=1.35),
+                      _run(start_mm=10.0, seed=2, falls=1, distance_m=0.61, body_rise_mm=0.0)],
+             "summary": {"runs": 3, "climbed": 1, "fell": 1, "margin_below_zero": 3, "ticks_below_zero": 357,
+                         "worst_margin_mm": -6.0, "worst_abs_heading_deg": 0.22}}
+    windowed = {"runs": tight["runs"][:1], "summary": {**tight["summary"], "runs": 1, "fell": 0}}
+    table = figures.course_matrix_table({"course-tight": json.dumps(tight), "course-windowed": json.dumps(windowed)})
+    lines = table.splitlines()
+    assert lines[2] == "| \u221210 mm, 1 | up; 119, \u22126.0 mm, +0.2° | up; 119, \u22126.0 mm, +0.2° |"
+    assert lines[3].startswith("| 0, 1 (the default) | **stalled** at 1.35 m;") and lines[3].endswith("| — |")
+    assert "**fell** (0.61 m)" in lines[4]
+    assert lines[5].startswith("| **all** | **1 of 3 up**, 1 fell;") and "none falls" in lines[5]

@@ -61,7 +61,10 @@ WALKS = {
 }
 FIELDS = ("sim_s", "distance_m", "heading_deg", "falls", "min_stability_margin_mm",
           "stability_ticks", "stability_ticks_below_zero", "body_rise_mm", "map_rmse_mm",
-          "map_cells", "problems", "digest")
+          "map_cells", "problems", "digest",
+          # the attitude's figures (docs/imu.md, "What the course shows")
+          "attitude_rms_deg", "attitude_max_error_deg", "heading_rms_deg",
+          "body_tilt_ramp_max_deg", "body_tilt_max_deg", "imu")
 
 
 def study_point(params: dict) -> dict:

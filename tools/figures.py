@@ -7,35 +7,159 @@ does not see:
     | crc | HD | … |
     <!-- /figure -->
 
-and every NAME such a block names is in FIGURES below: what it runs (the same code path
-as the command the doc shows beside it) and how the result becomes the block's text.
+and every NAME such a block names is in FIGURES below: the measurements it is made from
+and how their output becomes the block's text.
 
     python -m mrowa.tools.figures                  # re-make every figure, rewrite the blocks
     python -m mrowa.tools.figures NAME …           # only those
     python -m mrowa.tools.figures --check          # exit 1 naming the blocks that differ
+    python -m mrowa.tools.figures --list           # the figures, their measurements, cost
+
+A measurement is one of the repo's own commands, exactly as the doc shows it (the course
+matrix, the coupling study, `mrowa experiment …`). Its output is kept in
+results/figures/NAME.out with the hash of the source it ran on; a later call re-uses it
+while the source is the same and re-measures it when the source moved. The long ones are
+sweeps with a results file, so an interrupted `make figures` resumes where it stopped;
+measurements run side by side (--jobs, default one per CPU), longest first. PNGs are
+written by the commands themselves, into docs/figures/.
 
 Deterministic figures come back the same byte for byte; a block that changes says the
-code or the docs moved (`git diff docs/` shows how).
+code or the docs moved (`git diff docs/` shows how). Timing figures (docs' performance
+tables) are `make bench`'s, measured on a machine whose load varies, and are not here.
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures as cf
+import hashlib
+import json
+import os
 import re
+import subprocess
 import sys
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(r"(<!-- figure (?P<name>[a-z0-9-]+): [^\n]*-->\n)(?P<body>.*?)(<!-- /figure -->)", re.S)
+RESULTS = Path("results") / "figures"          # under the repo (gitignored)
+# the code a measurement runs: every source file of the package but this one, which only
+# turns outputs into text
+SOURCE_DIRS = ("mrowa", "firmware", "bus", "plant", "host", "tools")
+SOURCE_SUFFIXES = (".py", ".toml", ".json")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One command of the repo's, run as the doc shows it; its stdout is the output."""
+    argv: tuple[str, ...]            # after `python -m`
+    results: bool = False            # a sweep: `--out results/figures/NAME.jsonl` resumes it
+    cpu_min: float = 1.0             # roughly, on one quiet core: the longest start first
+    ok_rc: tuple[int, ...] = (0,)
+
+    def shown(self) -> str:
+        head = ["mrowa", *self.argv[1:]] if self.argv[0] == "mrowa" else ["python", "-m", *self.argv]
+        return " ".join(head)
 
 
 @dataclass(frozen=True)
 class Figure:
-    doc: str                       # the doc holding its block, relative to the repo
-    make: Callable[[], str]        # the block's text, ending in a newline
+    doc: str                                   # the doc holding its block, relative to the repo
+    make: Callable[[dict[str, str]], str]      # outputs by measurement name -> the block's text
     about: str
+    needs: tuple[str, ...] = field(default=())  # names in MEASUREMENTS
+
+
+def source_hash(root: Path = ROOT) -> str:
+    h = hashlib.sha256()
+    skip = root / "tools" / "figures.py"
+    for d in SOURCE_DIRS:
+        for p in sorted((root / d).rglob("*")):
+            if (p.suffix in SOURCE_SUFFIXES and p.is_file() and p != skip
+                    and "__pycache__" not in p.parts):
+                h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
+def _files(name: str, root: Path) -> tuple[Path, Path, Path]:
+    d = root / RESULTS
+    return d / f"{name}.out", d / f"{name}.meta.json", d / f"{name}.jsonl"
+
+
+def fresh_output(name: str, m: Measurement, source: str, root: Path = ROOT) -> str | None:
+    out, meta, _ = _files(name, root)
+    try:
+        kept = json.loads(meta.read_text(encoding="utf-8"))
+        if kept == {"argv": list(m.argv), "source": source, "done": True}:
+            return out.read_text(encoding="utf-8")
+    except (OSError, ValueError):
+        pass
+    return None
+
+
+def measure(name: str, m: Measurement, source: str, root: Path = ROOT) -> str:
+    """Run the measurement (resuming its sweep where the source is the same); its stdout."""
+    out, meta, results = _files(name, root)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        kept = json.loads(meta.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        kept = None
+    if not kept or kept.get("argv") != list(m.argv) or kept.get("source") != source:
+        results.unlink(missing_ok=True)          # another command's or another source's points
+    meta.write_text(json.dumps({"argv": list(m.argv), "source": source, "done": False}), encoding="utf-8")
+    argv = [sys.executable, "-m", *m.argv] + (["--out", str(results)] if m.results else [])
+    t0 = time.monotonic()
+    proc = subprocess.run(argv, cwd=root, capture_output=True, text=True)
+    if proc.returncode not in m.ok_rc:
+        tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
+        raise RuntimeError(f"figure measurement {name} ({m.shown()}) exited {proc.returncode}:\n{tail}")
+    tmp = out.with_suffix(".out.tmp")
+    tmp.write_text(proc.stdout, encoding="utf-8")
+    os.replace(tmp, out)
+    meta.write_text(json.dumps({"argv": list(m.argv), "source": source, "done": True}), encoding="utf-8")
+    print(f"measured {name} in {time.monotonic() - t0:.0f} s: {m.shown()}", file=sys.stderr, flush=True)
+    return proc.stdout
+
+
+def outputs(names: list[str], jobs: int, root: Path = ROOT) -> dict[str, str]:
+    """The outputs of the named measurements: kept ones as they are, the rest measured,
+    `jobs` at a time, the longest first."""
+    source = source_hash(root)
+    got: dict[str, str] = {}
+    todo = []
+    for n in names:
+        kept = fresh_output(n, MEASUREMENTS[n], source, root)
+        if kept is None:
+            todo.append(n)
+        else:
+            got[n] = kept
+    todo.sort(key=lambda n: -MEASUREMENTS[n].cpu_min)
+    if todo:
+        print(f"measuring {len(todo)} of {len(names)} ({', '.join(todo)}), {jobs} at a time, "
+              f"~{sum(MEASUREMENTS[n].cpu_min for n in todo):.0f} CPU min", file=sys.stderr, flush=True)
+        with cf.ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+            futs = {pool.submit(measure, n, MEASUREMENTS[n], source, root): n for n in todo}
+            for fut in cf.as_completed(futs):
+                got[futs[fut]] = fut.result()
+    return got
+
+
+def text_block(output: str) -> str:
+    """A command's printed table as the doc shows it: indented as code, the `wrote` lines
+    (which name files, not figures) left out."""
+    lines = [ln for ln in output.splitlines() if not ln.startswith("wrote ")]
+    while lines and not lines[-1].strip():
+        lines.pop()
+    return "\n".join(("    " + ln).rstrip() for ln in lines) + "\n"
+
+
+def minus(text: str) -> str:
+    """The docs' minus sign."""
+    return text.replace("-", "\u2212")
 
 
 # -- exact weights and P_ud at the protocol length (docs/experiments.md §1) --------------
@@ -75,9 +199,202 @@ def exact_table(rows: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+# -- Monte Carlo, stratified and Gilbert–Elliott tables (docs/experiments.md §2, §3, §5) ---
+
+MC_8BIT = ("mrowa", "experiment", "crc", "--crc", "CRC-8/SMBUS,CRC-8/AUTOSAR,CRC-8/SAE-J1850",
+           "--ber", "1e-2,3e-3,1e-3", "--frames", "50000000", "--codec-frames", "20000",
+           "--strat-samples", "2000000", "--check", "--plot", "docs/figures/pud_8bit.png", "--jobs", "1", "--no-progress")
+MC_16BIT = ("mrowa", "experiment", "crc", "--crc", "CRC-16/XMODEM,CRC-16/ARC,CRC-16/OPENSAFETY-B,CRC-16/EN-13757",
+            "--ber", "5e-2,2e-2,1e-2", "--frames", "30000000", "--codec-frames", "20000",
+            "--strat-samples", "2000000", "--check")
+
+
+# -- the default course and the coupling study (docs/cluster.md, docs/imu.md) -------------
+
+COUPLING_WINDOWS_MS = (2, 5, 10)
+WALK_LABELS = {"flat": "flat, 600 mm", "turn": "turn, 90°", "course": "default course"}
+
+
+def _json(output: str) -> dict:
+    return json.loads(output.strip().splitlines()[-1])
+
+
+def _default_window_ms() -> int:
+    from mrowa.scenario import DEFAULT_WINDOW_NS
+    return DEFAULT_WINDOW_NS // 1_000_000
+
+
+def _num(v, fmt: str, unit: str = "") -> str:
+    if v is None:
+        return "—"
+    return minus(format(v, fmt)) + unit
+
+
+def coupling_table(out: dict[str, str]) -> str:
+    rows = _json(out["coupling-study"])["rows"]
+    default_w = _default_window_ms()
+    lines = ["| walk | W | walked | Δ distance | heading | Δ heading | joint RMS, worst | map RMSE (Δ) | least margin, ticks < 0 |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for walk in WALK_LABELS:
+        mine = [r for r in rows if r["walk"] == walk and r["seed"] == 1]
+        mine.sort(key=lambda r: 0 if r["coupling"] == "tight" else r["window_ms"])
+        for i, r in enumerate(mine):
+            label = WALK_LABELS[walk] if i == 0 else ""
+            walked = (f"({r['distance_m'] * 1000:.0f} mm)" if walk == "turn" else f"{r['distance_m']:.3f} m")
+            mapped = _num(r.get("map_rmse_mm"), ".2f", " mm")
+            margin = _num(r["min_stability_margin_mm"], ".1f", " mm")
+            if r["coupling"] == "tight":
+                lines.append(f"| {label} | tight | {walked} | | {_num(r['heading_deg'], '+.2f', '°')} | | | "
+                             f"{mapped} | {margin}, {r['stability_ticks_below_zero']} of {r['stability_ticks']} |")
+                continue
+            w = f"{r['window_ms']} ms"
+            if r["window_ms"] == default_w:
+                w = f"**{w}**"
+            dist = "" if walk == "turn" else _num(r.get("distance_diff_pct"), "+.2f", " %")
+            joints = (f"{_num(r.get('plan_joint_rms_max_deg'), '.2f', '°')} "
+                      f"({_num(r.get('joint_rms_max_deg'), '.2f', '°')})")
+            dmap = _num(r.get("map_rmse_diff_mm"), "+.2f")
+            lines.append(f"| | {w} | {walked} | {dist} | {_num(r['heading_deg'], '+.2f', '°')} | "
+                         f"{_num(r.get('heading_diff_deg'), '+.2f', '°')} | {joints} | {mapped} ({dmap}) | "
+                         f"{margin}, {r['stability_ticks_below_zero']} |")
+    return "\n".join(lines) + "\n"
+
+
+def _course_runs(out: dict[str, str]) -> tuple[dict, dict]:
+    rows = _json(out["coupling-study"])["rows"]
+    course = [r for r in rows if r["walk"] == "course" and r["seed"] == 1]
+    windowed = next(r for r in course if r["coupling"] == "windowed" and r["window_ms"] == _default_window_ms())
+    tight = next(r for r in course if r["coupling"] == "tight")
+    return windowed, tight
+
+
+def default_course_table(out: dict[str, str]) -> str:
+    """The default course as the course test runs it, in both couplings."""
+    w, t = _course_runs(out)
+    lines = [f"| the default course, seed 1 | windowed, {_default_window_ms()} ms (the default) | tight |",
+             "|---|---|---|"]
+
+    def row(label, f):
+        lines.append(f"| {label} | {f(w)} | {f(t)} |")
+    row("walked (of 2.4 m), falls", lambda r: f"{r['distance_m']:.3f} m, {r['falls']}")
+    row("up on the plateau: the body's rise", lambda r: _num(r["body_rise_mm"], "+.1f", " mm"))
+    row("heading at the end", lambda r: _num(r["heading_deg"], "+.2f", "°"))
+    row("the body's tilt over the ramp / the run's largest",
+        lambda r: f"{_num(r['body_tilt_ramp_max_deg'], '.2f', '°')} / {_num(r['body_tilt_max_deg'], '.2f', '°')}")
+    row("`attitude_rms_deg` (largest error), `heading_rms_deg`",
+        lambda r: f"{_num(r['attitude_rms_deg'], '.2f', '°')} ({_num(r['attitude_max_error_deg'], '.2f', '°')}), "
+                  f"{_num(r['heading_rms_deg'], '.2f', '°')}")
+    row("`map_rmse_mm` over all walked cells", lambda r: f"{_num(r['map_rmse_mm'], '.2f', ' mm')}, {r['map_cells']} cells")
+    row("least stability margin; ticks below zero",
+        lambda r: f"{_num(r['min_stability_margin_mm'], '.1f', ' mm')}; {r['stability_ticks_below_zero']} of {r['stability_ticks']}")
+    row("the IMU part: transactions, SPI failures, stall violations",
+        lambda r: (f"{r['imu']['transactions']}, {r['imu']['spi_failures']}, {r['imu']['stall_violations']}"
+                   if r.get("imu") else "—"))
+    row("digest", lambda r: f"`{r['digest'][:12]}`")
+    return "\n".join(lines) + "\n"
+
+
+def course_matrix_table(out: dict[str, str]) -> str:
+    from mrowa.tools.course_matrix import CLIMBED_MM
+    tight, windowed = _json(out["course-tight"]), _json(out["course-windowed"])
+    by = {name: {(r["start_mm"], r["seed"]): r for r in m["runs"]}
+          for name, m in (("tight", tight), ("windowed", windowed))}
+
+    def cell(r: dict) -> str:
+        if r["falls"]:
+            how = f"**fell** ({r['distance_m']:.2f} m)"
+        elif r["body_rise_mm"] > CLIMBED_MM:
+            how = "up"
+        else:
+            how = f"**stalled** at {r['distance_m']:.2f} m"
+        return (f"{how}; {r['stability_ticks_below_zero']}, {_num(r['min_stability_margin_mm'], '+.1f', ' mm')}, "
+                f"{_num(r['heading_deg'], '+.1f', '°')}")
+
+    def summary(m: dict) -> str:
+        s = m["summary"]
+        fell = "none falls" if not s["fell"] else f"{s['fell']} fell"
+        return (f"**{s['climbed']} of {s['runs']} up**, {fell}; {s['margin_below_zero']} runs with ticks < 0, "
+                f"{s['ticks_below_zero']} ticks in all, the least {_num(s['worst_margin_mm'], '.1f', ' mm')}; "
+                f"heading to {s['worst_abs_heading_deg']:.1f}°")
+    lines = [f"| start, seed | tight: up? ticks < 0, least margin, heading | windowed, {_default_window_ms()} ms |",
+             "|---|---|---|"]
+    for key in sorted(by["tight"], key=lambda k: (k[0], k[1])):
+        start, seed = key
+        label = ("0" if start == 0 else f"{minus(format(start, '+g'))} mm") + f", {seed}"
+        if start == 0 and seed == 1:
+            label += " (the default)"
+        lines.append(f"| {label} | {cell(by['tight'][key])} | {cell(by['windowed'][key]) if key in by['windowed'] else '—'} |")
+    lines.append(f"| **all** | {summary(tight)} | {summary(windowed)} |")
+    return "\n".join(lines) + "\n"
+
+
+# -- the walking-level sweep (docs/experiments.md §6) -------------------------------------
+
+def cluster_sweep_table(out: dict[str, str]) -> str:
+    summ = _json(out["cluster-sweep"])["summary"]
+    lines = ["| CRC | BER | corrupted accepted | corrupted commands applied | max foot error mm | min margin mm | distance m | falls | runs halted |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for s in summ:
+        halted = round((s["halted"] or 0) * s["runs"])
+        lines.append(f"| {s['crc']} | {s['ber']:.0e}".replace("e-0", "e-") + f" | {s['corrupted_accepted']} | "
+                     f"{s['corrupted_commands_applied']} | {_num(s['max_foot_error_mm'], '.1f')} | "
+                     f"{_num(s['min_stability_margin_mm'], '.1f')} | {s['distance_m']:.3f} | {s['falls']} | "
+                     f"{halted} of {s['runs']} |")
+    return "\n".join(lines) + "\n"
+
+
+MEASUREMENTS: dict[str, Measurement] = {
+    "mc-8bit": Measurement(MC_8BIT, cpu_min=2),
+    "mc-16bit": Measurement(MC_16BIT + ("--plot", "docs/figures/pud_16bit.png", "--jobs", "1", "--no-progress"),
+                            cpu_min=3, ok_rc=(0, 1)),       # exits 1 at seed 0: docs/experiments.md says why
+    "mc-16bit-seed1": Measurement(MC_16BIT + ("--seed", "1", "--jobs", "1", "--no-progress"), cpu_min=3),
+    "stratified": Measurement(("mrowa", "experiment", "crc", "--crc", "CRC-8/SAE-J1850,CRC-16/XMODEM,CRC-16/EN-13757",
+                               "--ber", "1e-3,2e-4,1e-5", "--frames", "1000000", "--codec-frames", "2000",
+                               "--strat-samples", "5000000", "--check", "--plot", "docs/figures/pud_stratified.png",
+                               "--jobs", "1", "--no-progress"), cpu_min=2),
+    "ge": Measurement(("mrowa", "experiment", "crc", "--crc",
+                       "CRC-8/SMBUS,CRC-16/XMODEM,CRC-16/KERMIT,CRC-16/ARC,CRC-16/DNP,CRC-16/EN-13757",
+                       "--channel", "ge", "--p-gb", "1e-3", "--p-bg", "0.1", "--ber-bad", "0.3",
+                       "--frames", "20000000", "--codec-frames", "5000", "--check", "--jobs", "1", "--no-progress"), cpu_min=5),
+    "cluster-sweep": Measurement(("mrowa", "experiment", "cluster", "--crc", "CRC-16/EN-13757,none",
+                                  "--ber", "1e-4,1e-3,1e-2", "--seeds", "1-3", "--duration", "10", "--jobs", "1",
+                                  "--plot", "docs/figures/cluster.png", "--json", "--jobs", "1", "--no-progress"),
+                                 results=True, cpu_min=6),
+    "coupling-study": Measurement(("mrowa.tools.coupling_study", "--walks", "flat,turn,course",
+                                   "--windows", ",".join(map(str, COUPLING_WINDOWS_MS)), "--jobs", "1", "--json"),
+                                  results=True, cpu_min=16),
+    "course-tight": Measurement(("mrowa.tools.course_matrix", "--start-mm=-20,-10,0,10,20", "--seeds", "1,2",
+                                 "--coupling", "tight", "--jobs", "1", "--json"), results=True, cpu_min=30),
+    "course-windowed": Measurement(("mrowa.tools.course_matrix", "--start-mm=-20,-10,0,10,20", "--seeds", "1,2",
+                                    "--coupling", "windowed", "--window-ms", "10", "--jobs", "1", "--json"),
+                                   results=True, cpu_min=25),
+}
+
 FIGURES: dict[str, Figure] = {
-    "exact-weights": Figure("docs/experiments.md", lambda: exact_table(exact_rows()),
+    "exact-weights": Figure("docs/experiments.md", lambda out: exact_table(exact_rows()),
                             "exact weights and P_ud of the catalogue at 120 data bits"),
+    "mc-8bit": Figure("docs/experiments.md", lambda out: text_block(out["mc-8bit"]),
+                      "Monte Carlo against exact, the 8-bit CRCs (and pud_8bit.png)", ("mc-8bit",)),
+    "mc-16bit": Figure("docs/experiments.md", lambda out: text_block(out["mc-16bit"]),
+                       "Monte Carlo against exact, the 16-bit CRCs, seed 0 (and pud_16bit.png)", ("mc-16bit",)),
+    "mc-16bit-seed1": Figure("docs/experiments.md", lambda out: text_block(out["mc-16bit-seed1"]),
+                             "the same at seed 1", ("mc-16bit-seed1",)),
+    "stratified": Figure("docs/experiments.md", lambda out: text_block(out["stratified"]),
+                         "the stratified estimator far below Monte Carlo (and pud_stratified.png)", ("stratified",)),
+    "ge": Figure("docs/experiments.md", lambda out: text_block(out["ge"]),
+                 "Gilbert–Elliott bursts against the exact Markov DP", ("ge",)),
+    "cluster-sweep": Figure("docs/experiments.md", cluster_sweep_table,
+                            "the walking-level sweep, the default CRC against none (and cluster.png)",
+                            ("cluster-sweep",)),
+    "coupling-study": Figure("docs/cluster.md", coupling_table,
+                             "windowed coupling against the tight reference", ("coupling-study",)),
+    "default-course": Figure("docs/cluster.md", default_course_table,
+                             "the default course in both couplings", ("coupling-study",)),
+    "course-attitude": Figure("docs/imu.md", default_course_table,
+                              "the default course's attitude, levelling and map", ("coupling-study",)),
+    "course-matrix": Figure("docs/cluster.md", course_matrix_table,
+                            "the course from five starts and two seeds, both couplings",
+                            ("course-tight", "course-windowed")),
 }
 
 
@@ -85,9 +402,11 @@ def blocks(text: str) -> list[re.Match]:
     return list(BLOCK.finditer(text))
 
 
-def remake(names: list[str], check: bool = False, root: Path = ROOT) -> list[str]:
+def remake(names: list[str], check: bool = False, root: Path = ROOT, jobs: int = 0) -> list[str]:
     """Re-make the named figures; rewrite their blocks (or, with check, only compare).
     Returns the names whose block changed."""
+    needed = list(dict.fromkeys(m for n in names for m in FIGURES[n].needs))
+    out = outputs(needed, jobs or os.cpu_count() or 1, root) if needed else {}
     changed = []
     for name in names:
         fig = FIGURES[name]
@@ -97,7 +416,7 @@ def remake(names: list[str], check: bool = False, root: Path = ROOT) -> list[str
         if len(found) != 1:
             raise SystemExit(f"{path}: figure {name}: {len(found)} blocks, not one")
         m = found[0]
-        body = fig.make()
+        body = fig.make(out)
         if body != m.group("body"):
             changed.append(name)
             if not check:
@@ -109,13 +428,28 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mrowa.tools.figures", description=__doc__.splitlines()[0])
     p.add_argument("names", nargs="*", metavar="NAME", help=f"figures to re-make (default all: {', '.join(FIGURES)})")
     p.add_argument("--check", action="store_true", help="compare only; exit 1 if a block differs")
+    p.add_argument("--jobs", type=int, default=0, help="measurements side by side (0: one per CPU)")
+    p.add_argument("--list", action="store_true", help="list the figures and their measurements")
     args = p.parse_args(argv)
     unknown = [n for n in args.names if n not in FIGURES]
     if unknown:
         print(f"{p.prog}: error: argument NAME: unknown figure {unknown[0]!r} (known: {', '.join(FIGURES)})",
               file=sys.stderr)
         return 2
-    changed = remake(args.names or list(FIGURES), check=args.check)
+    if args.jobs < 0:
+        print(f"{p.prog}: error: argument --jobs: must be ≥ 0, got {args.jobs}", file=sys.stderr)
+        return 2
+    if args.list:
+        for n, f in FIGURES.items():
+            print(f"{n}  ({f.doc}): {f.about}")
+            for m in f.needs:
+                print(f"    {MEASUREMENTS[m].shown()}   [~{MEASUREMENTS[m].cpu_min:g} CPU min]")
+        return 0
+    try:
+        changed = remake(args.names or list(FIGURES), check=args.check, jobs=args.jobs)
+    except RuntimeError as e:              # a measurement that failed: its command and stderr
+        print(f"{p.prog}: {e}", file=sys.stderr)
+        return 1
     for name in changed:
         print(f"{'differs' if args.check else 'rewrote'}: {name} ({FIGURES[name].doc})")
     return 1 if args.check and changed else 0
