@@ -343,6 +343,36 @@ def cluster_sweep_table(out: dict[str, str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# -- the stratified interval's coverage (docs/experiments.md §3) --------------------------
+
+COVERAGE_HALVES = ("coverage-1", "coverage-2")      # seeds 1-50 and 51-100, one core each
+
+
+def coverage_table(out: dict[str, str]) -> str:
+    from mrowa.tools.experiments.pud import wilson
+    merged: dict[tuple, dict] = {}
+    for half in COVERAGE_HALVES:
+        for r in _json(out[half])["rows"]:
+            m = merged.setdefault((r["crc"], r["ber"]), {"crc": r["crc"], "ber": r["ber"], "runs": 0, "covered": 0,
+                                                         "missed_low": 0, "missed_high": 0, "z_at_least_3": 0})
+            for k in ("runs", "covered", "missed_low", "missed_high", "z_at_least_3"):
+                m[k] += r[k]
+    lines = ["| crc | BER | intervals holding the exact P_ud | coverage [95 % CI] | missed low / high | abs(z) ≥ 3 |",
+             "|---|---|---|---|---|---|"]
+    for r in merged.values():
+        lo, hi = wilson(r["covered"], r["runs"])
+        lines.append(f"| {r['crc']} | {r['ber']:.0e}".replace("e-0", "e-") + f" | {r['covered']} of {r['runs']} | "
+                     f"{100 * r['covered'] / r['runs']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
+                     f"{r['missed_low']} / {r['missed_high']} | {r['z_at_least_3']} |")
+    runs = sum(r["runs"] for r in merged.values())
+    covered = sum(r["covered"] for r in merged.values())
+    lo, hi = wilson(covered, runs)
+    lines.append(f"| **all** | | {covered} of {runs} | **{100 * covered / runs:.1f} %** [{100 * lo:.1f}, {100 * hi:.1f}] | "
+                 f"{sum(r['missed_low'] for r in merged.values())} / {sum(r['missed_high'] for r in merged.values())} | "
+                 f"{sum(r['z_at_least_3'] for r in merged.values())} |")
+    return "\n".join(lines) + "\n"
+
+
 MEASUREMENTS: dict[str, Measurement] = {
     "mc-8bit": Measurement(MC_8BIT, cpu_min=2),
     "mc-16bit": Measurement(MC_16BIT + ("--plot", "docs/figures/pud_16bit.png", "--jobs", "1", "--no-progress"),
@@ -363,6 +393,10 @@ MEASUREMENTS: dict[str, Measurement] = {
     "coupling-study": Measurement(("mrowa.tools.coupling_study", "--walks", "flat,turn,course",
                                    "--windows", ",".join(map(str, COUPLING_WINDOWS_MS)), "--jobs", "1", "--json"),
                                   results=True, cpu_min=16),
+    "coverage-1": Measurement(("mrowa.tools.coverage_study", "--seeds", "1-50", "--jobs", "1", "--json"),
+                              results=True, cpu_min=25),
+    "coverage-2": Measurement(("mrowa.tools.coverage_study", "--seeds", "51-100", "--jobs", "1", "--json"),
+                              results=True, cpu_min=25),
     "course-tight": Measurement(("mrowa.tools.course_matrix", "--start-mm=-20,-10,0,10,20", "--seeds", "1,2",
                                  "--coupling", "tight", "--jobs", "1", "--json"), results=True, cpu_min=30),
     "course-windowed": Measurement(("mrowa.tools.course_matrix", "--start-mm=-20,-10,0,10,20", "--seeds", "1,2",
@@ -386,6 +420,8 @@ FIGURES: dict[str, Figure] = {
     "cluster-sweep": Figure("docs/experiments.md", cluster_sweep_table,
                             "the walking-level sweep, the default CRC against none (and cluster.png)",
                             ("cluster-sweep",)),
+    "coverage": Figure("docs/experiments.md", coverage_table,
+                       "how often the stratified estimator's 95 % interval holds the exact value", COVERAGE_HALVES),
     "coupling-study": Figure("docs/cluster.md", coupling_table,
                              "windowed coupling against the tight reference", ("coupling-study",)),
     "default-course": Figure("docs/cluster.md", default_course_table,
