@@ -1,7 +1,8 @@
 """Experiments (issue 7): vectorised Monte Carlo vs the crcmod per-frame loop, exact P_ud time.
 
-Targets: vectorised engine >= 10 M frames/s on one core and >= 10x the crcmod loop, side
-by side in one run; exact P_ud for a 16-bit CRC at 128 data bits in < 1 s.
+Targets: vectorised engine >= 10 M frames/s on one core at BER 1e-3 and 1e-2 and >= 10x
+the crcmod loop, side by side in one run (1e-1 reported); exact P_ud for a 16-bit CRC at
+128 data bits in < 1 s.
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ def _crcmod_loop_rate(ber: float, frames: int) -> float:
     """Frames/s of the per-frame loop: XOR the error in, crcmod CRC, compare. Frames and
     errors are prepared outside the timed part, so only the loop is measured."""
     rng = np.random.default_rng(1)
-    codec = codec_mod.Codec(CRC)
     crc = Crc(lookup(CRC))
     nb = codec_mod.DATA_BYTES
     data = [rng.integers(0, 256, nb, dtype=np.uint8).tobytes() for _ in range(frames)]
@@ -56,6 +56,10 @@ def run():
                      "target >= 10, one core"))
         rows.append((f"crcmod per-frame loop, BER {ber:g}", loop / 1e6, "M frames/s", ""))
         rows.append((f"speed-up at BER {ber:g}", vec / loop, "x", "target >= 10"))
+    # high BER, reported (no target): the sparse engine's cost grows with the flips
+    n = 2_000_000
+    rows.append((f"vectorised MC, {CRC}, BER 0.1", n / _best(lambda: eng.run_bsc(rng, n, 0.1)) / 1e6,
+                 "M frames/s", "reported; 13.6 flips a frame"))
     dense = 2_000_000
     e = channels.bsc_packed(rng, dense, eng.n, 0.5)
     rows.append(("vectorised syndrome tables, packed patterns", dense / _best(
