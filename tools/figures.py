@@ -388,7 +388,7 @@ MEASUREMENTS: dict[str, Measurement] = {
                        "--frames", "20000000", "--codec-frames", "5000", "--check", "--jobs", "1", "--no-progress"), cpu_min=5),
     "cluster-sweep": Measurement(("mrowa", "experiment", "cluster", "--crc", "CRC-16/EN-13757,none",
                                   "--ber", "1e-4,1e-3,1e-2", "--seeds", "1-3", "--duration", "10", "--jobs", "1",
-                                  "--plot", "docs/figures/cluster.png", "--json", "--jobs", "1", "--no-progress"),
+                                  "--plot", "docs/figures/cluster.png", "--json", "--no-progress"),
                                  results=True, cpu_min=6),
     "coupling-study": Measurement(("mrowa.tools.coupling_study", "--walks", "flat,turn,course",
                                    "--windows", ",".join(map(str, COUPLING_WINDOWS_MS)), "--jobs", "1", "--json"),

@@ -165,8 +165,10 @@ def register(sub) -> None:
                    help="exact weights for CRC-32 too: stream its 2^32 dual words (~1.5 min "
                         "per CRC and length, cached in $MROWA_CACHE or ~/.cache/mrowa)")
     c.add_argument("--check", action="store_true",
-                   help="exit 1 unless |z| < 3 where >= 30 escapes are expected, the "
-                        "stratified z is < 3, and the engine matches crcmod bit for bit")
+                   help="exit 1 unless the engine matches crcmod bit for bit and every z "
+                        "(Monte Carlo where >= 30 escapes are expected, and the stratified), "
+                        "taken as a count's, stays below the bound all of them keep with "
+                        "99%% probability when the engine is right")
     c.add_argument("--plot", metavar="PNG", help="write P_ud against BER (log-log)")
     _add_parallel(c)
     add_json(c)

@@ -20,7 +20,7 @@ from mrowa.errors import InputError
 from mrowa.firmware.protocol.crc import generator, lookup
 from mrowa.tools.experiments import channels, montecarlo, stratified
 from mrowa.tools.experiments.linear import wire_columns
-from mrowa.tools.experiments.pud import pud, wilson, zscore
+from mrowa.tools.experiments.pud import family_z_bound, poisson_z, pud, wilson, zscore
 from mrowa.tools.experiments.weights import weight_distribution
 
 ROW_KEYS = ("crc", "data_bits", "ber", "frames", "undetected", "rate", "ci_low", "ci_high",
@@ -125,6 +125,8 @@ def crc_point(params: dict) -> dict[str, Any]:
         row["stratified"] = {"estimate": r.estimate, "ci_low": r.ci_low, "ci_high": r.ci_high,
                              "se": r.se, "samples": r.samples,
                              "z": r.null_zscore(w.A, exact) if w is not None and exact
+                             else None,
+                             "z_poisson": r.poisson_zscore(w.A, exact) if w is not None and exact
                              else None}
     return row
 
@@ -162,20 +164,33 @@ def table_rows(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
     return head, out
 
 
-def check_rows(rows: list[dict], min_expected: float = 30.0) -> list[str]:
-    """What must hold; returns the failures (empty: all good)."""
+FAMILY_ALPHA = 0.01     # the chance that a correct engine fails a whole --check run
+
+
+def check_rows(rows: list[dict], min_expected: float = 30.0,
+               alpha: float = FAMILY_ALPHA) -> list[str]:
+    """What must hold; returns the failures (empty: all good). Every z is a count's, by
+    the root transform (pud.poisson_z), and held to the bound that all the run's z-scores
+    stay below with probability 1 - alpha when the engine is right: one run checks a
+    few dozen, and each alone past 3 is not rare enough to call a failure."""
     bad = []
+    scored = []                                 # (what, the plain z, the count's z)
     for r in rows:
         c = r.get("codec")
         if c and c["bit_for_bit_mismatches"]:
             bad.append(f"{r['crc']} @ {r['ber']:.3g}: {c['bit_for_bit_mismatches']} frames where "
                        "the engine and the crcmod path disagree")
-        if r["z"] is not None and (r.get("expected_count") or 0) >= min_expected \
-                and abs(r["z"]) >= 3:
-            bad.append(f"{r['crc']} @ {r['ber']:.3g}: Monte Carlo z = {r['z']:+.2f}")
+        if r["z"] is not None and (r.get("expected_count") or 0) >= min_expected:
+            scored.append((f"{r['crc']} @ {r['ber']:.3g}: Monte Carlo", r["z"],
+                           poisson_z(r["undetected"], r["expected_count"])))
         s = r.get("stratified")
-        if s and s["z"] is not None and abs(s["z"]) >= 3:
-            bad.append(f"{r['crc']} @ {r['ber']:.3g}: stratified z = {s['z']:+.2f}")
+        if s and s.get("z_poisson") is not None:
+            scored.append((f"{r['crc']} @ {r['ber']:.3g}: stratified", s["z"], s["z_poisson"]))
+    bound = family_z_bound(len(scored), alpha)
+    for what, z, zp in scored:
+        if abs(zp) >= bound:
+            bad.append(f"{what} z = {z:+.2f} (as a count {zp:+.2f}; the bound for "
+                       f"{len(scored)} z-scores at {alpha:g} is {bound:.2f})")
     return bad
 
 

@@ -51,6 +51,22 @@ def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     return (0.0 if k == 0 else max(0.0, mid - half)), (1.0 if k == n else min(1.0, mid + half))
 
 
+def poisson_z(observed: float, expected: float) -> float:
+    """A count's z by Anscombe's root transform, 2(sqrt(x + 3/8) - sqrt(lambda + 1/8)). Its
+    normal tail at a 1e-3 excess is the count's own, a little above it (within 20 % from
+    30 expected, 40 % at 10), where (x - lambda)/sqrt(lambda) makes the excess 1.5 to 10
+    times rarer than it is: 101 seen at 71.2 expected is 5.1e-4 one-sided by the Poisson
+    sum; this z, 3.25, says 5.8e-4; the plain z, 3.53, says 2.1e-4."""
+    return 2.0 * (math.sqrt(max(observed, 0.0) + 0.375) - math.sqrt(expected + 0.125))
+
+
+def family_z_bound(m: int, alpha: float) -> float:
+    """The |z| that m normal z-scores all stay below with probability 1 - alpha
+    (Bonferroni, two-sided)."""
+    from statistics import NormalDist
+    return NormalDist().inv_cdf(1.0 - alpha / (2 * max(m, 1)))
+
+
 def zscore(k: int, n: int, exact: float) -> float | None:
     """(measured - exact) / sqrt(exact (1 - exact) / n); None when exact is 0 or 1."""
     if n <= 0 or exact <= 0.0 or exact >= 1.0:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mrowa.tools.experiments.pud import binom_pmf
+from mrowa.tools.experiments.pud import binom_pmf, poisson_z
 
 EXHAUSTIVE = 2_000_000
 TAIL = 1e-30
@@ -59,6 +59,25 @@ class StratifiedResult:
                 q = A[st.w] / math.comb(n, st.w)
                 var += st.prob ** 2 * q * (1 - q) / st.samples
         return (self.estimate - exact) / math.sqrt(var) if var > 0 else None
+
+
+    def poisson_zscore(self, A, exact: float) -> float | None:
+        """The same comparison as a count's: the sampled strata's part of the estimate,
+        matched in mean and variance (with the exact weights) to a scaled Poisson count,
+        then pud.poisson_z. A part carried by few escapes is skewed, and the normal z
+        overstates how rare its upward excursions are (docs/experiments.md, --check)."""
+        n = len(A) - 1
+        mean = var = seen = 0.0
+        for st in self.strata:
+            if not st.exhaustive and st.samples:
+                q = A[st.w] / math.comb(n, st.w)
+                mean += st.prob * q
+                var += st.prob ** 2 * q * (1 - q) / st.samples
+                seen += st.prob * st.q
+        if var <= 0 or mean <= 0:
+            return None
+        lam = mean * mean / var                # the escapes such a count expects
+        return poisson_z(lam * seen / mean, lam)
 
 
 def _subset_syndromes(cols: np.ndarray, w: int) -> np.ndarray:
