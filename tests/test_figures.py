@@ -78,8 +78,9 @@ def test_a_measurement_is_kept_while_the_source_is_the_same_and_redone_when_it_m
     assert json.loads(meta.read_text())["done"] is True
     out.write_text("kept\n")                         # the kept output is what comes back
     assert figures.outputs(["tiny"], 1, root)["tiny"] == "kept\n"
-    (root / "tools" / "thing.py").write_text("A = 2\n")   # the source moved: measured again
-    assert figures.outputs(["tiny"], 1, root)["tiny"] == first
+    (root / "tools" / "thing.py").write_text("A = 2\n")   # the source moved:
+    assert figures.outputs(["tiny"], 1, root, keep=True)["tiny"] == "kept\n"   # kept, if asked
+    assert figures.outputs(["tiny"], 1, root)["tiny"] == first                  # else measured again
 
 
 def test_a_measurement_that_fails_names_its_command(tmp_path, monkeypatch):

@@ -14,6 +14,7 @@ and how their output becomes the block's text.
     python -m mrowa.tools.figures NAME …           # only those
     python -m mrowa.tools.figures --check          # exit 1 naming the blocks that differ
     python -m mrowa.tools.figures --list           # the figures, their measurements, cost
+    python -m mrowa.tools.figures --keep           # re-lay the tables from the kept outputs
 
 A measurement is one of the repo's own commands, exactly as the doc shows it (the course
 matrix, the coupling study, `mrowa experiment …`). Its output is kept in
@@ -125,14 +126,31 @@ def measure(name: str, m: Measurement, source: str, root: Path = ROOT) -> str:
     return proc.stdout
 
 
-def outputs(names: list[str], jobs: int, root: Path = ROOT) -> dict[str, str]:
+def kept_output(name: str, m: Measurement, root: Path = ROOT) -> tuple[str, str] | None:
+    """A finished output of this command whatever the source it ran on: (output, source)."""
+    out, meta, _ = _files(name, root)
+    try:
+        kept = json.loads(meta.read_text(encoding="utf-8"))
+        if kept.get("argv") == list(m.argv) and kept.get("done"):
+            return out.read_text(encoding="utf-8"), kept.get("source", "")
+    except (OSError, ValueError):
+        pass
+    return None
+
+
+def outputs(names: list[str], jobs: int, root: Path = ROOT, keep: bool = False) -> dict[str, str]:
     """The outputs of the named measurements: kept ones as they are, the rest measured,
-    `jobs` at a time, the longest first."""
+    `jobs` at a time, the longest first. With keep, a finished output made on another
+    source is taken too, and named."""
     source = source_hash(root)
     got: dict[str, str] = {}
     todo = []
     for n in names:
         kept = fresh_output(n, MEASUREMENTS[n], source, root)
+        if kept is None and keep and (old := kept_output(n, MEASUREMENTS[n], root)) is not None:
+            kept = old[0]
+            print(f"kept {n}: measured on source {old[1] or '?'}, not this one ({source})",
+                  file=sys.stderr, flush=True)
         if kept is None:
             todo.append(n)
         else:
@@ -438,11 +456,12 @@ def blocks(text: str) -> list[re.Match]:
     return list(BLOCK.finditer(text))
 
 
-def remake(names: list[str], check: bool = False, root: Path = ROOT, jobs: int = 0) -> list[str]:
+def remake(names: list[str], check: bool = False, root: Path = ROOT, jobs: int = 0,
+           keep: bool = False) -> list[str]:
     """Re-make the named figures; rewrite their blocks (or, with check, only compare).
     Returns the names whose block changed."""
     needed = list(dict.fromkeys(m for n in names for m in FIGURES[n].needs))
-    out = outputs(needed, jobs or os.cpu_count() or 1, root) if needed else {}
+    out = outputs(needed, jobs or os.cpu_count() or 1, root, keep) if needed else {}
     changed = []
     for name in names:
         fig = FIGURES[name]
@@ -466,6 +485,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--check", action="store_true", help="compare only; exit 1 if a block differs")
     p.add_argument("--jobs", type=int, default=0, help="measurements side by side (0: one per CPU)")
     p.add_argument("--list", action="store_true", help="list the figures and their measurements")
+    p.add_argument("--keep", action="store_true",
+                   help="take finished outputs measured on another source as they are (a change "
+                        "to how the tables are laid out, not to what they measure); each is named")
     args = p.parse_args(argv)
     unknown = [n for n in args.names if n not in FIGURES]
     if unknown:
@@ -482,7 +504,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"    {MEASUREMENTS[m].shown()}   [~{MEASUREMENTS[m].cpu_min:g} CPU min]")
         return 0
     try:
-        changed = remake(args.names or list(FIGURES), check=args.check, jobs=args.jobs)
+        changed = remake(args.names or list(FIGURES), check=args.check, jobs=args.jobs, keep=args.keep)
     except RuntimeError as e:              # a measurement that failed: its command and stderr
         print(f"{p.prog}: {e}", file=sys.stderr)
         return 1
