@@ -47,6 +47,7 @@ def run():
                                      dashboard_address=None) as cluster:
         ke.cluster_point(_points("twin")[0])                  # warm this process's imports
         _timed("twin", 2)                                     # and the pool's
+        _timed("twin", scheduler=cluster.scheduler_address)   # and the Dask workers'
         for _ in range(ROUNDS):
             walls["twin, 1 worker"].append(_timed("twin", 1))
             walls["twin, 2 workers"].append(_timed("twin", 2))
