@@ -17,7 +17,7 @@ from mrowa.tools.experiments import cluster_experiment as ke
 from mrowa.tools.experiments import sweep
 
 POINTS = 8                    # seeds 1..8 of one (CRC, BER) point
-DURATION_S = 2.0              # simulated seconds a run: start-up and the walk's first steps
+DURATION_S = 10.0             # simulated seconds a run, as docs/experiments.md §6's sweep runs them
 ROUNDS = 2
 
 
