@@ -85,6 +85,8 @@ def test_a_run_of_23_z_scores_passes_the_default_seeds_point_and_fails_a_real_ex
     assert msg.startswith("C20 @ 0.01: Monte Carlo z = +10.00")
     rows[20] = row(20, mc=(20, 10.0))                 # under 30 expected: not scored
     assert ce.check_rows(rows) == []
+    rows[3] = row(3, z=3.6, zp=None)                  # resumed from an old results file:
+    assert len(ce.check_rows(rows)) == 1              # judged on its plain z, not skipped
 
 
 def test_a_correct_engine_fails_about_one_run_in_a_hundred_and_the_old_rule_one_in_twenty():

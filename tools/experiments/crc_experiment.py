@@ -184,8 +184,10 @@ def check_rows(rows: list[dict], min_expected: float = 30.0,
             scored.append((f"{r['crc']} @ {r['ber']:.3g}: Monte Carlo", r["z"],
                            poisson_z(r["undetected"], r["expected_count"])))
         s = r.get("stratified")
-        if s and s.get("z_poisson") is not None:
-            scored.append((f"{r['crc']} @ {r['ber']:.3g}: stratified", s["z"], s["z_poisson"]))
+        if s and s.get("z") is not None:
+            # a point resumed from a results file of before the count's z: the plain one
+            zp = s["z"] if s.get("z_poisson") is None else s["z_poisson"]
+            scored.append((f"{r['crc']} @ {r['ber']:.3g}: stratified", s["z"], zp))
     bound = family_z_bound(len(scored), alpha)
     for what, z, zp in scored:
         if abs(zp) >= bound:
