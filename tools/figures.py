@@ -394,7 +394,7 @@ def coverage_table(out: dict[str, str]) -> str:
 MEASUREMENTS: dict[str, Measurement] = {
     "mc-8bit": Measurement(MC_8BIT, cpu_min=2),
     "mc-16bit": Measurement(MC_16BIT + ("--plot", "docs/figures/pud_16bit.png", "--jobs", "1", "--no-progress"),
-                            cpu_min=3, ok_rc=(0, 1)),       # exits 1 at seed 0: docs/experiments.md says why
+                            cpu_min=3),
     "mc-16bit-seed1": Measurement(MC_16BIT + ("--seed", "1", "--jobs", "1", "--no-progress"), cpu_min=3),
     "stratified": Measurement(("mrowa", "experiment", "crc", "--crc", "CRC-8/SAE-J1850,CRC-16/XMODEM,CRC-16/EN-13757",
                                "--ber", "1e-3,2e-4,1e-5", "--frames", "1000000", "--codec-frames", "2000",
