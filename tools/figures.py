@@ -391,6 +391,33 @@ def coverage_table(out: dict[str, str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# -- the motor through the L293D (docs/leg-node.md) ----------------------------------------
+
+L293D_SUPPLIES_V = (4.8, 6.0, 7.2, 9.0, 12.0)
+L293D_LISTINGS = {4.8: "0.20 s/60°, 8.5 kg·cm, 1.2 A", 6.0: "0.16 s/60°, 10 kg·cm, 1.2–1.8 A"}
+
+
+def l293d_table(out: dict[str, str]) -> str:
+    """`mrowa leg bench --no-load` and `--stall` at each supply (plant/dyno.py, the same
+    calls; a second each)."""
+    from mrowa.plant import dyno
+    from mrowa.plant.board import BoardConfig
+    from mrowa.plant.hbridge import HBridgeParams
+    default_v = BoardConfig().bridge.supply_v
+    lines = ["| supply | speed s/60° (rad/s) | stall torque kg·cm | stall current A | listing (servo's own driver) |",
+             "|---|---|---|---|---|"]
+    for v in L293D_SUPPLIES_V:
+        cfg = BoardConfig(bridge=HBridgeParams(supply_v=v))
+        free, stall = dyno.no_load_test(cfg), dyno.stall_test(cfg)
+        ceiling = " (ceiling)" if stall["stall_current_a"] >= cfg.bridge.peak_current_a - 1e-9 else ""
+        cells = [f"{v:g} V", f"{free['speed_s_per_60deg']:.3f} ({free['speed_rad_s']:.3g})",
+                 f"{stall['stall_torque_kgcm']:.2f}", f"{stall['stall_current_a']:.3f}{ceiling}"]
+        if v == default_v:
+            cells = [f"**{cells[0]} (default)**"] + [f"**{c}**" for c in cells[1:]]
+        lines.append("| " + " | ".join(cells) + f" | {L293D_LISTINGS.get(v, '—')} |")
+    return "\n".join(lines) + "\n"
+
+
 MEASUREMENTS: dict[str, Measurement] = {
     "mc-8bit": Measurement(MC_8BIT, cpu_min=2),
     "mc-16bit": Measurement(MC_16BIT + ("--plot", "docs/figures/pud_16bit.png", "--jobs", "1", "--no-progress"),
@@ -440,6 +467,8 @@ FIGURES: dict[str, Figure] = {
                             ("cluster-sweep",)),
     "coverage": Figure("docs/experiments.md", coverage_table,
                        "how often the stratified estimator's 95 % interval holds the exact value", COVERAGE_HALVES),
+    "l293d": Figure("docs/leg-node.md", l293d_table,
+                    "the motor through the L293D at five supplies: free speed, stall torque and current"),
     "coupling-study": Figure("docs/cluster.md", coupling_table,
                              "windowed coupling against the tight reference", ("coupling-study",)),
     "default-course": Figure("docs/cluster.md", default_course_table,
