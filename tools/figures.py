@@ -418,6 +418,35 @@ def l293d_table(out: dict[str, str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# the MG995's listings (docs/leg-node.md, "Motor fit"), beside the fitted motor driven with
+# no bridge drop; "(fitted)": a figure the fit was made to
+MOTOR_FIT_ROWS = (
+    (4.8, "stall torque", "8.5 kg·cm", "stall_torque_kgcm", "{:.2f} kg·cm", False),
+    (4.8, "stall current", "≈ 1.2 A", "stall_current_a", "{:.2f} A", False),
+    (4.8, "speed", "0.20 s/60°", "speed_s_per_60deg", "{:.3f} s/60°", False),
+    (6.0, "stall torque", "10 (other listings 11) kg·cm", "stall_torque_kgcm", "{:.1f} kg·cm", False),
+    (6.0, "stall current", "1.2–1.8 A", "stall_current_a", "{:.2f} A", True),
+    (6.0, "speed", "0.16 s/60°", "speed_s_per_60deg", "{:.3f} s/60°", True),
+    (None, "no-load current", "≈ 0.17 A", "no_load_current_a", "{:.3f} A", True),
+)
+
+
+def motor_fit_table(out: dict[str, str]) -> str:
+    """The motor alone (an ideal bridge: no drop, no current ceiling) on the test rig."""
+    from mrowa.plant import dyno
+    from mrowa.plant.board import BoardConfig
+    from mrowa.plant.hbridge import HBridgeParams
+    got = {}
+    for v in (4.8, 6.0):
+        cfg = BoardConfig(bridge=HBridgeParams(supply_v=v, drop_v=0.0, drop_ohm=0.0, peak_current_a=10.0))
+        got[v] = {**dyno.no_load_test(cfg), **dyno.stall_test(cfg)}
+    lines = ["| supply | quantity | listings (REFERENCES §C) | fitted model |", "|---|---|---|---|"]
+    for v, what, listing, key, fmt, fitted in MOTOR_FIT_ROWS:
+        value = fmt.format(got[v or 6.0][key]) + (" (fitted)" if fitted else "")
+        lines.append(f"| {'any' if v is None else f'{v:g} V'} | {what} | {listing} | {value} |")
+    return "\n".join(lines) + "\n"
+
+
 MEASUREMENTS: dict[str, Measurement] = {
     "mc-8bit": Measurement(MC_8BIT, cpu_min=2),
     "mc-16bit": Measurement(MC_16BIT + ("--plot", "docs/figures/pud_16bit.png", "--jobs", "1", "--no-progress"),
@@ -467,6 +496,8 @@ FIGURES: dict[str, Figure] = {
                             ("cluster-sweep",)),
     "coverage": Figure("docs/experiments.md", coverage_table,
                        "how often the stratified estimator's 95 % interval holds the exact value", COVERAGE_HALVES),
+    "motor-fit": Figure("docs/leg-node.md", motor_fit_table,
+                        "the fitted motor alone against the MG995's listings"),
     "l293d": Figure("docs/leg-node.md", l293d_table,
                     "the motor through the L293D at five supplies: free speed, stall torque and current"),
     "coupling-study": Figure("docs/cluster.md", coupling_table,
