@@ -59,7 +59,6 @@ class Measurement:
     argv: tuple[str, ...]            # after `python -m`
     results: bool = False            # a sweep: `--out results/figures/NAME.jsonl` resumes it
     cpu_min: float = 1.0             # roughly, on one quiet core: the longest start first
-    ok_rc: tuple[int, ...] = (0,)
 
     def shown(self) -> str:
         head = ["mrowa", *self.argv[1:]] if self.argv[0] == "mrowa" else ["python", "-m", *self.argv]
@@ -90,32 +89,37 @@ def _files(name: str, root: Path) -> tuple[Path, Path, Path]:
     return d / f"{name}.out", d / f"{name}.meta.json", d / f"{name}.jsonl"
 
 
-def fresh_output(name: str, m: Measurement, source: str, root: Path = ROOT) -> str | None:
-    out, meta, _ = _files(name, root)
+def _meta(name: str, root: Path) -> dict | None:
+    """What a measurement's last run left: {"argv", "source", "done"}, or None."""
     try:
-        kept = json.loads(meta.read_text(encoding="utf-8"))
-        if kept == {"argv": list(m.argv), "source": source, "done": True}:
-            return out.read_text(encoding="utf-8")
+        return json.loads(_files(name, root)[1].read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        pass
-    return None
+        return None
+
+
+def _kept(name: str, m: Measurement, root: Path, source: str | None) -> str | None:
+    """The finished output of this command, measured on `source` (None: on any)."""
+    kept = _meta(name, root) or {}
+    if kept.get("argv") != list(m.argv) or not kept.get("done") or source not in (None, kept.get("source")):
+        return None
+    try:
+        return _files(name, root)[0].read_text(encoding="utf-8")
+    except OSError:
+        return None
 
 
 def measure(name: str, m: Measurement, source: str, root: Path = ROOT) -> str:
     """Run the measurement (resuming its sweep where the source is the same); its stdout."""
     out, meta, results = _files(name, root)
     out.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        kept = json.loads(meta.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        kept = None
+    kept = _meta(name, root)
     if not kept or kept.get("argv") != list(m.argv) or kept.get("source") != source:
         results.unlink(missing_ok=True)          # another command's or another source's points
     meta.write_text(json.dumps({"argv": list(m.argv), "source": source, "done": False}), encoding="utf-8")
     argv = [sys.executable, "-m", *m.argv] + (["--out", str(results)] if m.results else [])
     t0 = time.monotonic()
     proc = subprocess.run(argv, cwd=root, capture_output=True, text=True)
-    if proc.returncode not in m.ok_rc:
+    if proc.returncode != 0:
         tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
         raise RuntimeError(f"figure measurement {name} ({m.shown()}) exited {proc.returncode}:\n{tail}")
     tmp = out.with_suffix(".out.tmp")
@@ -126,18 +130,6 @@ def measure(name: str, m: Measurement, source: str, root: Path = ROOT) -> str:
     return proc.stdout
 
 
-def kept_output(name: str, m: Measurement, root: Path = ROOT) -> tuple[str, str] | None:
-    """A finished output of this command whatever the source it ran on: (output, source)."""
-    out, meta, _ = _files(name, root)
-    try:
-        kept = json.loads(meta.read_text(encoding="utf-8"))
-        if kept.get("argv") == list(m.argv) and kept.get("done"):
-            return out.read_text(encoding="utf-8"), kept.get("source", "")
-    except (OSError, ValueError):
-        pass
-    return None
-
-
 def outputs(names: list[str], jobs: int, root: Path = ROOT, keep: bool = False) -> dict[str, str]:
     """The outputs of the named measurements: kept ones as they are, the rest measured,
     `jobs` at a time, the longest first. With keep, a finished output made on another
@@ -146,11 +138,10 @@ def outputs(names: list[str], jobs: int, root: Path = ROOT, keep: bool = False) 
     got: dict[str, str] = {}
     todo = []
     for n in names:
-        kept = fresh_output(n, MEASUREMENTS[n], source, root)
-        if kept is None and keep and (old := kept_output(n, MEASUREMENTS[n], root)) is not None:
-            kept = old[0]
-            print(f"kept {n}: measured on source {old[1] or '?'}, not this one ({source})",
-                  file=sys.stderr, flush=True)
+        kept = _kept(n, MEASUREMENTS[n], root, source)
+        if kept is None and keep and (kept := _kept(n, MEASUREMENTS[n], root, None)) is not None:
+            print(f"kept {n}: measured on source {_meta(n, root).get('source') or '?'}, not this one "
+                  f"({source})", file=sys.stderr, flush=True)
         if kept is None:
             todo.append(n)
         else:
@@ -235,6 +226,11 @@ WALK_LABELS = {"flat": "flat, 600 mm", "turn": "turn, 90°", "course": "default 
 
 def _json(output: str) -> dict:
     return json.loads(output.strip().splitlines()[-1])
+
+
+def _ber(p: float) -> str:
+    """A BER as the docs write it: 1e-4, not 1e-04."""
+    return f"{p:.0e}".replace("e-0", "e-")
 
 
 def _default_window_ms() -> int:
@@ -354,7 +350,7 @@ def cluster_sweep_table(out: dict[str, str]) -> str:
              "|---|---|---|---|---|---|---|---|---|"]
     for s in summ:
         halted = round((s["halted"] or 0) * s["runs"])
-        lines.append(f"| {s['crc']} | {s['ber']:.0e}".replace("e-0", "e-") + f" | {s['corrupted_accepted']} | "
+        lines.append(f"| {s['crc']} | {_ber(s['ber'])} | {s['corrupted_accepted']} | "
                      f"{s['corrupted_commands_applied']} | {_num(s['max_foot_error_mm'], '.1f')} | "
                      f"{_num(s['min_stability_margin_mm'], '.1f')} | {s['distance_m']:.3f} | {s['falls']} | "
                      f"{halted} of {s['runs']} |")
@@ -379,7 +375,7 @@ def coverage_table(out: dict[str, str]) -> str:
              "|---|---|---|---|---|---|"]
     for r in merged.values():
         lo, hi = wilson(r["covered"], r["runs"])
-        lines.append(f"| {r['crc']} | {r['ber']:.0e}".replace("e-0", "e-") + f" | {r['covered']} of {r['runs']} | "
+        lines.append(f"| {r['crc']} | {_ber(r['ber'])} | {r['covered']} of {r['runs']} | "
                      f"{100 * r['covered'] / r['runs']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
                      f"{r['missed_low']} / {r['missed_high']} | {r['z_at_least_3']} |")
     runs = sum(r["runs"] for r in merged.values())

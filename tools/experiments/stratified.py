@@ -48,24 +48,9 @@ class StratifiedResult:
     def zscore(self, exact: float) -> float | None:
         return (self.estimate - exact) / self.se if self.se > 0 else None
 
-    def null_zscore(self, A, exact: float) -> float | None:
-        """z against the exact value with the variance the estimator has if the exact
-        weights are right (q_w = A_w / C(n, w)), as the plain Monte Carlo z uses
-        exact(1 - exact)/N: not swayed by a stratum that saw few escapes by chance."""
-        n = len(A) - 1
-        var = 0.0
-        for st in self.strata:
-            if not st.exhaustive and st.samples:
-                q = A[st.w] / math.comb(n, st.w)
-                var += st.prob ** 2 * q * (1 - q) / st.samples
-        return (self.estimate - exact) / math.sqrt(var) if var > 0 else None
-
-
-    def poisson_zscore(self, A, exact: float) -> float | None:
-        """The same comparison as a count's: the sampled strata's part of the estimate,
-        matched in mean and variance (with the exact weights) to a scaled Poisson count,
-        then pud.poisson_z. A part carried by few escapes is skewed, and the normal z
-        overstates how rare its upward excursions are (docs/experiments.md, --check)."""
+    def _sampled(self, A) -> tuple[float, float, float]:
+        """The sampled strata's part if the exact weights are right (q_w = A_w / C(n, w)):
+        its mean, its variance, and what the samples made of it."""
         n = len(A) - 1
         mean = var = seen = 0.0
         for st in self.strata:
@@ -74,6 +59,21 @@ class StratifiedResult:
                 mean += st.prob * q
                 var += st.prob ** 2 * q * (1 - q) / st.samples
                 seen += st.prob * st.q
+        return mean, var, seen
+
+    def null_zscore(self, A, exact: float) -> float | None:
+        """z against the exact value with the variance the estimator has if the exact
+        weights are right, as the plain Monte Carlo z uses exact(1 - exact)/N: not swayed
+        by a stratum that saw few escapes by chance."""
+        _, var, _ = self._sampled(A)
+        return (self.estimate - exact) / math.sqrt(var) if var > 0 else None
+
+    def poisson_zscore(self, A, exact: float) -> float | None:
+        """The same comparison as a count's: the sampled strata's part of the estimate,
+        matched in mean and variance to a scaled Poisson count, then pud.poisson_z. A part
+        carried by few escapes is skewed, and the normal z overstates how rare its upward
+        excursions are (docs/experiments.md, --check)."""
+        mean, var, seen = self._sampled(A)
         if var <= 0 or mean <= 0:
             return None
         lam = mean * mean / var                # the escapes such a count expects
