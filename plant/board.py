@@ -70,11 +70,11 @@ class LegBoard:
 
     # ---- the node's side ------------------------------------------------------------
     def set_mechanics(self, q_rad, qd_rad_s, foot_contact: bool) -> None:
-        enc = self.encoder
+        counts = self.encoder.counts
         k = self.k
-        for j in range(JOINTS):
-            self.counts[j] = enc.counts(float(q_rad[j]))
-            self.back_emf_v[j] = k * float(qd_rad_s[j])
+        c, emf = self.counts, self.back_emf_v
+        c[0], c[1], c[2] = counts(float(q_rad[0])), counts(float(q_rad[1])), counts(float(q_rad[2]))
+        emf[0], emf[1], emf[2] = k * float(qd_rad_s[0]), k * float(qd_rad_s[1]), k * float(qd_rad_s[2])
         self.foot.set(bool(foot_contact), self.now_ns)
 
     def integrate(self, dt_ns: int) -> None:
@@ -83,14 +83,16 @@ class LegBoard:
             return
         solve = self.circuit.solve
         now = self.now_ns
+        current, charge, emf = self.current_a, self.charge, self.back_emf_v
         for j in range(JOINTS):
-            i = self.current_a[j]
-            e = self.back_emf_v[j]
+            i = current[j]
+            e = emf[j]
             q = 0.0
             t = dt_ns
+            enabled = self.enabled[j]
             dead = self.dead_until_ns[j] - now
-            if dead > 0 or not self.enabled[j]:
-                off = t if not self.enabled[j] else min(dead, t)
+            if dead > 0 or not enabled:
+                off = t if not enabled else min(dead, t)
                 i, dq = solve(i, 0.0, False, e, off * 1e-9)
                 q += dq
                 t -= off
@@ -100,8 +102,8 @@ class LegBoard:
                     u = -u
                 i, dq = solve(i, u, True, e, t * 1e-9)
                 q += dq
-            self.current_a[j] = i
-            self.charge[j] += q
+            current[j] = i
+            charge[j] += q
         self.now_ns = now + dt_ns
 
     # ---- the firmware's peripherals -------------------------------------------------
@@ -168,18 +170,24 @@ class LegNode:
         board = self.board
         board.set_mechanics(q_rad, qd_rad_s, foot_contact)
         charge = board.charge
-        for j in range(JOINTS):
-            charge[j] = 0.0
-        isr = self.firmware.on_timer
+        charge[0] = charge[1] = charge[2] = 0.0
         tick = self.next_tick_ns
-        t = t0
         period = self.tick_ns
-        while tick < t_end_ns:
-            board.integrate(tick - t)
-            t = tick
-            isr()
+        if tick == t0 and t_end_ns - t0 == period:
+            # the quantum is one servo tick from its start (the default 1 ms quantum,
+            # either coupling): the interrupt, then the circuits over the tick
+            self.firmware.on_timer()
+            board.integrate(period)
             tick += period
-        board.integrate(t_end_ns - t)
+        else:
+            isr = self.firmware.on_timer
+            t = t0
+            while tick < t_end_ns:
+                board.integrate(tick - t)
+                t = tick
+                isr()
+                tick += period
+            board.integrate(t_end_ns - t)
         self.next_tick_ns = tick
         self.t_ns = t_end_ns
         scale = self._k / ((t_end_ns - t0) * 1e-9)

@@ -124,18 +124,20 @@ class LegJoints:
         since = (t_ns - self._t0_ns) * 1e-9
         self._since_s = since + h
         b, limit = self.damping, self.friction
+        q, qd, inertias, load, rate = self.q, self.qd, self._inertia, self._load, self._rate
+        inf = math.inf
         for j in range(JOINTS):
-            inertia = self._inertia[j]
-            if inertia == math.inf:                 # clamped: nothing moves it
-                self.q[j] += h * self.qd[j]
+            inertia = inertias[j]
+            if inertia == inf:                      # clamped: nothing moves it
+                q[j] += h * qd[j]
                 continue
-            v = self.qd[j]
-            drive = float(torque_nm[j]) + self._load[j] + self._rate[j] * since - b * v
+            v = qd[j]
+            drive = float(torque_nm[j]) + load[j] + rate[j] * since - b * v
             f = -FRICTION_IMPEDANCE * (drive + inertia * FRICTION_DAMPING_S * v)
             if f > limit:
                 f = limit
             elif f < -limit:
                 f = -limit
             v += h * (drive + f) / (inertia + h * b)
-            self.qd[j] = v
-            self.q[j] += h * v
+            qd[j] = v
+            q[j] += h * v

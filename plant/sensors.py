@@ -19,6 +19,7 @@ ENCODER_BITS = 12
 ENCODER_COUNTS = 1 << ENCODER_BITS
 ATD_BITS = 10
 ATD_MAX = (1 << ATD_BITS) - 1
+COUNTS_PER_RAD = ENCODER_COUNTS / (2.0 * math.pi)
 
 
 def seeded_rng(seed: int | str, user: str) -> random.Random:
@@ -32,8 +33,7 @@ class EncoderParams:
     direction: int = 1          # +1: counts grow with the DH joint angle
 
     def counts(self, q_rad: float) -> int:
-        return (math.floor(self.direction * q_rad * (ENCODER_COUNTS / (2.0 * math.pi)))
-                + self.zero_counts) % ENCODER_COUNTS
+        return (math.floor(self.direction * q_rad * COUNTS_PER_RAD) + self.zero_counts) % ENCODER_COUNTS
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ class CurrentSenseParams:
 class CurrentSense:
     """Amplifier + ATD for one joint; noise added at the ATD input."""
 
-    __slots__ = ("p", "_k", "_v0", "_counts_per_v", "_noise_v", "_gauss", "_lo", "_hi")
+    __slots__ = ("p", "_k", "_v0", "_counts_per_v", "_noise_v", "_random", "_spare", "_lo", "_hi")
 
     def __init__(self, params: CurrentSenseParams, rng: random.Random):
         self.p = params
@@ -74,7 +74,8 @@ class CurrentSense:
         self._v0 = params.zero_v
         self._counts_per_v = (1 << ATD_BITS) / params.vref_v
         self._noise_v = params.noise_lsb / self._counts_per_v
-        self._gauss = rng.gauss
+        self._random = rng.random
+        self._spare = None          # the pair's second normal draw, kept for the next read
         self._lo, self._hi = params.rail_low_v, params.rail_high_v
 
     def read(self, current_a: float) -> int:
@@ -84,7 +85,19 @@ class CurrentSense:
         elif v > self._hi:
             v = self._hi
         if self._noise_v:
-            v += self._gauss(0.0, self._noise_v)
+            # rng.gauss(0, noise) inline, draw for draw (its Box–Muller pair: one normal
+            # per read, the second kept for the next); this runs 3000 times a simulated
+            # second per leg (tests/test_plant_electronics.py holds it to rng.gauss)
+            z = self._spare
+            if z is None:
+                random = self._random
+                x2pi = random() * math.tau
+                g2rad = math.sqrt(-2.0 * math.log(1.0 - random()))
+                z = math.cos(x2pi) * g2rad
+                self._spare = math.sin(x2pi) * g2rad
+            else:
+                self._spare = None
+            v += 0.0 + z * self._noise_v
         c = int(v * self._counts_per_v)       # v >= 0 less noise: int() floors there
         if c < 0:
             return 0

@@ -75,6 +75,27 @@ def test_current_sense_zero_sign_and_clamp():
     assert s.read(10.0) == 1023 and s.read(-10.0) == 0
 
 
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**32), st.lists(st.floats(-1.5, 1.5), min_size=1, max_size=40))
+def test_current_sense_noise_is_the_generators_gauss_draw_for_draw(seed, amps):
+    """The ATD noise, drawn inline for speed, is random.Random.gauss(0, σ) exactly: the
+    same readings, in order, as the amplifier with rng.gauss (and so the same runs)."""
+    p = CurrentSenseParams()
+    s = CurrentSense(p, seeded_rng(seed, "t"))
+    rng = seeded_rng(seed, "t")
+    k, per_v = p.gain_v_per_v * p.shunt_ohm, 1024 / p.vref_v
+    for a in amps:
+        v = min(max(p.zero_v + k * a, p.rail_low_v), p.rail_high_v) + rng.gauss(0.0, p.noise_lsb / per_v)
+        assert s.read(a) == min(max(int(v * per_v), 0), 1023)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-3.2, 3.2))
+def test_encoder_counts_are_the_angle_floored_onto_the_12_bit_turn(q):
+    counts = EncoderParams().counts(q)
+    assert counts == (math.floor(q * (4096 / (2.0 * math.pi))) + 2048) % 4096
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.floats(-1.2, 1.2))
 def test_current_sense_round_trip(amps):

@@ -24,7 +24,7 @@ from .encoder import COUNTS_PER_RAD, signed_position
 from .footswitch import Debounce
 from .motion import Keypoint, MotionQueue
 from .pd import PD, VEL_SCALE
-from .peripherals import JOINTS, LegPeripherals
+from .peripherals import ENCODER_COUNTS, JOINTS, LegPeripherals
 from .safety import OverCurrent, limit_drive
 
 
@@ -55,6 +55,7 @@ def _joint(j, field="joint") -> int:
 TOUCHDOWN_PRELOAD_MM = 0.0
 TOUCHDOWN_STOP_MS = 30.0
 TOUCHDOWN_SINK_MM_PER_S = 5.0
+_HALF_TURN = ENCODER_COUNTS // 2
 
 
 class LegFirmware:
@@ -92,6 +93,8 @@ class LegFirmware:
         self._target_while_off = [None] * JOINTS   # (counts, ms) commanded with torque off
         self._current_zero = scale.zero_counts
         self._current_limit_counts = scale.counts_away(cfg.current_limit_a)
+        self._rows_of = None             # the motion list _rows was gathered from
+        self._rows = ()
         for j in range(JOINTS):
             pwm.release(periph, j)
 
@@ -114,8 +117,20 @@ class LegFirmware:
         return self.config.tick_ns
 
     # ---- the timer interrupt ------------------------------------------------------
+    def _servo_rows(self) -> tuple:
+        """Per joint, what the servo loop touches: the objects themselves, gathered once
+        (again after boot(), which makes new rings and queues) so a tick does not look
+        each one up through its list."""
+        self._rows_of = self.motion
+        self._rows = tuple(
+            (j, self.zero[j], self._history[j], self.motion[j].next, self.min_counts[j],
+             self.max_counts[j], self.overcurrent[j].sample, self.pd[j].output)
+            for j in range(JOINTS))
+        return self._rows
+
     def on_timer(self) -> None:
         periph = self.periph
+        encoder_read, atd_read = periph.encoder_read, periph.atd_read
         self.ticks += 1
         dt = self.tick_ms
         slot = self._hist_i                  # the oldest sample in every joint's ring
@@ -123,34 +138,37 @@ class LegFirmware:
         shift = self._window_shift
         vscale = self._vel_from_counts_per_ms
         zero_c, limit_c = self._current_zero, self._current_limit_counts
-        for j in range(JOINTS):
-            pos = signed_position(periph.encoder_read(j), self.zero[j])
-            hist = self._history[j]
+        position, velocity, atds, seeks, seek_velocity, drive, at_limit, torque_on = (
+            self.position, self.velocity, self.atd, self.seek, self.seek_velocity, self.drive,
+            self.at_limit, self.torque_on)
+        rows = self._rows if self._rows_of is self.motion else self._servo_rows()
+        for j, zero, hist, motion_next, lo, hi_c, overcurrent, pd_output in rows:
+            # the encoder driver's signed_position, inline: counts from the joint's zero
+            pos = (encoder_read(j) - zero + _HALF_TURN) % ENCODER_COUNTS - _HALF_TURN
             vel = ((pos - hist[slot]) * VEL_SCALE) >> shift    # mean velocity over the window
             hist[slot] = pos
-            self.position[j] = pos
-            self.velocity[j] = vel
-            atd = periph.atd_read(j)
-            self.atd[j] = atd
-            seek_p, seek_v = self.motion[j].next(dt)
-            lo, hi_c = self.min_counts[j], self.max_counts[j]
+            position[j] = pos
+            velocity[j] = vel
+            atd = atd_read(j)
+            atds[j] = atd
+            seek_p, seek_v = motion_next(dt)
             # keypoint tangents can carry a curve past a limit between keypoints: clamp
             if seek_p > hi_c:
                 seek_p, seek_v = float(hi_c), 0.0
             elif seek_p < lo:
                 seek_p, seek_v = float(lo), 0.0
-            self.seek[j] = seek_p
-            self.seek_velocity[j] = seek_v
-            if self.overcurrent[j].sample(atd) and self.torque_on[j]:
+            seeks[j] = seek_p
+            seek_velocity[j] = seek_v
+            if overcurrent(atd) and torque_on[j]:
                 self._cut(j)
             # at a limit (protocol P8.4): there or past it, or, driven, held against it
             # by a seek at the limit (a free joint's seek pushes nothing)
-            self.at_limit[j] = pos <= lo or pos >= hi_c or (
-                self.torque_on[j] and (seek_p <= lo or seek_p >= hi_c))
-            if not self.torque_on[j]:
-                self.drive[j] = 0
+            if not torque_on[j]:
+                at_limit[j] = pos <= lo or pos >= hi_c
+                drive[j] = 0
                 continue
-            out = self.pd[j].output(round(seek_p) - pos, int(seek_v * vscale) - vel)
+            at_limit[j] = pos <= lo or pos >= hi_c or seek_p <= lo or seek_p >= hi_c
+            out = pd_output(round(seek_p) - pos, int(seek_v * vscale) - vel)
             out = limit_drive(out, pos, lo, hi_c)
             # current limit (foldback): each ATD count above the limit takes one PWM
             # step off the drive's magnitude (2.4 mA ≈ 0.03 V of 7.2 V), so a landing or
@@ -159,7 +177,7 @@ class LegFirmware:
             over = (atd - zero_c if atd >= zero_c else zero_c - atd) - limit_c
             if over > 0 and out:
                 out = max(0, out - over) if out > 0 else min(0, out + over)
-            self.drive[j] = out
+            drive[j] = out
             pwm.apply(periph, j, out)
         was_down = self.debounce.state
         if self.debounce.sample(periph.gpio_foot()) != was_down:

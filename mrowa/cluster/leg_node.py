@@ -110,23 +110,25 @@ class LegProcess:
         slave, node = self.slave, self.node
         q, qd = joints.q, joints.qd
         verdicts, torques, registers = [], [], []
+        advance, poll, contact_now, step = node.advance_nm, slave.poll, joints.contact, joints.step
         # the switch a tick sees, as the world's touch sensor has it: from the timestep
         # before (docs/world.md); the window's first tick sees the world's own
         contact = a.foot_contact
+        t_end, n_frames = a.t_end_ns, len(frames)
         i = 0
-        while t < a.t_end_ns:
-            while i < len(frames) and frames[i][0] == t:
+        while t < t_end:
+            while i < n_frames and frames[i][0] == t:
                 verdicts.append(slave.receive(frames[i][2], frames[i][1]))
                 i += 1
-            slave.poll(t)
+            poll(t)
             miso = slave.data_register
             if miso is not self._sent_miso:
                 registers.append((t, miso))
                 self._sent_miso = miso
-            torque = node.advance_nm(t + quantum, q, qd, contact)
-            contact = joints.contact()        # the next tick's, from the joints now
+            torque = advance(t + quantum, q, qd, contact)
+            contact = contact_now()           # the next tick's, from the joints now
             torques.append(torque)
-            joints.step(torque, t, quantum)
+            step(torque, t, quantum)
             t += quantum
         self._t_ns = t
         seek = node.firmware.seek
