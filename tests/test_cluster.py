@@ -164,12 +164,13 @@ def test_default_scenario_stability_margin_never_below_zero(default_course):
     assert r["min_stability_margin_mm"] >= 0.0, r["min_stability_margin_mm"]
 
 
-@pytest.mark.slow        # a second whole course (2 min): CI's `make test-slow` runs it
+@pytest.mark.xdist_group("course-10-mm-back")   # a second whole course, beside the first
 def test_the_course_is_climbed_from_a_start_10_mm_back():
     """The course is one trajectory of a chaotic walk; from here the master once stopped
     the walk on the ramp (a foot held at its reach's edge had its targets rejected), and
     then stalled there (the standing feet could not raise the body: P5.3.2's floor did
-    not sink). Measured: up, 2 ticks below zero, the least −1.2 mm."""
+    not sink). Measured: up, 1 tick below zero, the least −0.8 mm (docs/cluster.md, the
+    course matrix's −10 mm, seed 1 row). Beside the default course (the other worker)."""
     from mrowa.tools.course_matrix import CLIMBED_MM, course_point
     r = course_point({"start_mm": -10.0, "seed": 1})
     assert r["problems"] == [] and r["falls"] == 0, r
