@@ -1,7 +1,7 @@
 """`make figures` (tools/figures.py): every figure block in docs/ is one the tool makes,
 and a deterministic figure comes back byte for byte; a block that differs is rewritten,
-and --check names it; a measurement's output is kept while the source is the same and
-re-measured when it moved; the tables read the commands' JSON as they print it."""
+and --check names it; a measurement's output is kept while the code its processes
+imported (and the data) is the same and re-measured when it moved; the tables read the commands' JSON as they print it."""
 
 import json
 import re
@@ -81,6 +81,57 @@ def test_a_measurement_is_kept_while_the_source_is_the_same_and_redone_when_it_m
     (root / "tools" / "thing.py").write_text("A = 2\n")   # the source moved:
     assert figures.outputs(["tiny"], 1, root, keep=True)["tiny"] == "kept\n"   # kept, if asked
     assert figures.outputs(["tiny"], 1, root)["tiny"] == first                  # else measured again
+
+
+def test_a_run_records_the_package_files_its_processes_import_children_too(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from mrowa import importlog
+    env = {**os.environ, importlog.ENV: str(tmp_path)}
+    subprocess.run([sys.executable, "-m", "mrowa", "experiment", "crc", "--exact-only", "--crc",
+                    "CRC-8/SMBUS", "--ber", "1e-3", "--jobs", "1", "--json"],
+                   check=True, capture_output=True, env=env)
+    files = figures._package_files(importlog.read(str(tmp_path)), figures.ROOT)
+    assert "tools/experiments/crc_experiment.py" in files and "firmware/protocol/crc.py" in files
+    # the command line imports every subcommand's module, but nothing runs a walk here:
+    # neither the physics, the firmware's loops nor the world's
+    assert not any(f.startswith("plant/") for f in files), files
+    assert not {"firmware/leg/servo.py", "firmware/master/central.py", "firmware/master/footholds.py",
+                "mrowa/cluster/worldloop.py"} & set(files), files
+    child = tmp_path / "child"
+    child.mkdir()
+    # a process that does not import the package itself, and a child of it that does
+    subprocess.run([sys.executable, "-c", "import subprocess, sys; subprocess.run([sys.executable, "
+                    "'-c', 'import mrowa.plant.motor'], check=True)"],
+                   check=True, env={**os.environ, importlog.ENV: str(child)})
+    assert figures._package_files(importlog.read(str(child)), figures.ROOT) == [
+        "mrowa/__init__.py", "mrowa/importlog.py", "plant/__init__.py", "plant/motor.py"]
+
+
+def test_a_kept_output_is_redone_only_when_a_file_its_run_imported_moved(tmp_path, monkeypatch):
+    root = tmp_path / "repo"
+    (root / "tools").mkdir(parents=True)
+    for f in ("used.py", "other.py"):
+        (root / "tools" / f).write_text("A = 1\n")
+    m = figures.Measurement(("mrowa", "experiment", "crc", "--exact-only", "--crc", "CRC-8/SMBUS",
+                             "--ber", "1e-3", "--jobs", "1", "--json"))
+    monkeypatch.setitem(figures.MEASUREMENTS, "tiny", m)
+    out, meta = root / figures.RESULTS / "tiny.out", root / figures.RESULTS / "tiny.meta.json"
+    out.parent.mkdir(parents=True)
+    out.write_text("kept\n")
+    meta.write_text(json.dumps({"argv": list(m.argv), "done": True, "files": ["tools/used.py"],
+                                "source": figures.source_hash(root, ["tools/used.py"])}))
+    assert figures.outputs(["tiny"], 1, root)["tiny"] == "kept\n"
+    (root / "tools" / "other.py").write_text("A = 2\n")     # code the run never imported
+    assert figures.outputs(["tiny"], 1, root)["tiny"] == "kept\n"
+    (root / "tools" / "data.toml").write_text("a = 1\n")    # data: every run may read it
+    assert json.loads(figures.outputs(["tiny"], 1, root)["tiny"])[0]["hd"] == 2
+    out.write_text("kept\n")
+    meta.write_text(json.dumps({"argv": list(m.argv), "done": True, "files": ["tools/used.py"],
+                                "source": figures.source_hash(root, ["tools/used.py"])}))
+    (root / "tools" / "used.py").write_text("A = 2\n")      # code it imported
+    assert json.loads(figures.outputs(["tiny"], 1, root)["tiny"])[0]["hd"] == 2
 
 
 def test_a_measurement_that_fails_names_its_command(tmp_path, monkeypatch):

@@ -18,8 +18,10 @@ and how their output becomes the block's text.
 
 A measurement is one of the repo's own commands, exactly as the doc shows it (the course
 matrix, the coupling study, `mrowa experiment …`). Its output is kept in
-results/figures/NAME.out with the hash of the source it ran on; a later call re-uses it
-while the source is the same and re-measures it when the source moved. The long ones are
+results/figures/NAME.out with the hash of the code it ran: the package's source files its
+processes imported (mrowa/importlog.py records them) and the package's data files. A
+later call re-uses it while those are the same and re-measures it when one moved, so a
+change to the walk spares the CRC tables. The long ones are
 sweeps with a results file, so an interrupted `make figures` resumes where it stopped;
 measurements run side by side (--jobs, default one per CPU), longest first. PNGs are
 written by the commands themselves, into docs/figures/.
@@ -39,10 +41,13 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
+
+from mrowa import importlog
 
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(r"(<!-- figure (?P<name>[a-z0-9-]+): [^\n]*-->\n)(?P<body>.*?)(<!-- /figure -->)", re.S)
@@ -73,15 +78,43 @@ class Figure:
     needs: tuple[str, ...] = field(default=())  # names in MEASUREMENTS
 
 
-def source_hash(root: Path = ROOT) -> str:
+def source_hash(root: Path = ROOT, files: list[str] | None = None) -> str:
+    """The hash of the code: every source file of the package but this one (which only
+    turns outputs into text), or, given `files` (paths from the root), those of its
+    Python files and every data file (read, not imported)."""
     h = hashlib.sha256()
     skip = root / "tools" / "figures.py"
+    wanted = None if files is None else set(files)
     for d in SOURCE_DIRS:
         for p in sorted((root / d).rglob("*")):
             if (p.suffix in SOURCE_SUFFIXES and p.is_file() and p != skip
                     and "__pycache__" not in p.parts):
-                h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+                rel = p.relative_to(root).as_posix()
+                if wanted is not None and p.suffix == ".py" and rel not in wanted:
+                    continue
+                h.update(rel.encode() + b"\0" + p.read_bytes() + b"\0")
     return h.hexdigest()[:16]
+
+
+def _package_files(imported: set[str], root: Path) -> list[str]:
+    """The imported files that are the package's source under `root`, as paths from it."""
+    out = set()
+    for f in imported:
+        try:
+            rel = Path(f).resolve().relative_to(root.resolve())
+        except ValueError:
+            continue                     # another copy of the package, or not ours
+        if rel.parts and rel.parts[0] in SOURCE_DIRS and rel.suffix == ".py":
+            out.add(rel.as_posix())
+    return sorted(out)
+
+
+def _same_source(kept: dict, root: Path, whole: str) -> bool:
+    """Whether the code a kept record ran is the code here now: by the files it imported
+    when it has their list, else (an unfinished run, a run that imported nothing from
+    this tree) by the whole source."""
+    files = kept.get("files")
+    return kept.get("source") == (source_hash(root, files) if files else whole)
 
 
 def _files(name: str, root: Path) -> tuple[Path, Path, Path]:
@@ -98,9 +131,11 @@ def _meta(name: str, root: Path) -> dict | None:
 
 
 def _kept(name: str, m: Measurement, root: Path, source: str | None) -> str | None:
-    """The finished output of this command, measured on `source` (None: on any)."""
+    """The finished output of this command, measured on the code here now (`source`,
+    the whole source's hash; None: on any code)."""
     kept = _meta(name, root) or {}
-    if kept.get("argv") != list(m.argv) or not kept.get("done") or source not in (None, kept.get("source")):
+    if kept.get("argv") != list(m.argv) or not kept.get("done") or (
+            source is not None and not _same_source(kept, root, source)):
         return None
     try:
         return _files(name, root)[0].read_text(encoding="utf-8")
@@ -113,19 +148,25 @@ def measure(name: str, m: Measurement, source: str, root: Path = ROOT) -> str:
     out, meta, results = _files(name, root)
     out.parent.mkdir(parents=True, exist_ok=True)
     kept = _meta(name, root)
-    if not kept or kept.get("argv") != list(m.argv) or kept.get("source") != source:
+    if not kept or kept.get("argv") != list(m.argv) or not _same_source(kept, root, source):
         results.unlink(missing_ok=True)          # another command's or another source's points
     meta.write_text(json.dumps({"argv": list(m.argv), "source": source, "done": False}), encoding="utf-8")
     argv = [sys.executable, "-m", *m.argv] + (["--out", str(results)] if m.results else [])
     t0 = time.monotonic()
-    proc = subprocess.run(argv, cwd=root, capture_output=True, text=True)
+    with tempfile.TemporaryDirectory(prefix="mrowa-imports-") as log:
+        proc = subprocess.run(argv, cwd=root, capture_output=True, text=True,
+                              env={**os.environ, importlog.ENV: log})
+        files = _package_files(importlog.read(log), root)
     if proc.returncode != 0:
         tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
         raise RuntimeError(f"figure measurement {name} ({m.shown()}) exited {proc.returncode}:\n{tail}")
     tmp = out.with_suffix(".out.tmp")
     tmp.write_text(proc.stdout, encoding="utf-8")
     os.replace(tmp, out)
-    meta.write_text(json.dumps({"argv": list(m.argv), "source": source, "done": True}), encoding="utf-8")
+    record = {"argv": list(m.argv), "source": source, "done": True}
+    if files:                                    # keyed by the code its processes ran
+        record.update(source=source_hash(root, files), files=files)
+    meta.write_text(json.dumps(record), encoding="utf-8")
     print(f"measured {name} in {time.monotonic() - t0:.0f} s: {m.shown()}", file=sys.stderr, flush=True)
     return proc.stdout
 
