@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 from importlib import resources
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from mrowa.config import (Where, as_float, as_floats, as_int, as_str, deep_merge
                           reject_unknown, table)
 from mrowa.firmware.kinematics import ik
 from mrowa.geometry import Geometry
+
+if TYPE_CHECKING:                 # only the world imports MuJoCo (load_model)
+    import mujoco
 
 DEFAULTS_NAME = "mrowa/data/model.toml"
 MM = 1e-3
@@ -395,7 +398,7 @@ def build_mjcf(geometry: Geometry, params: ModelParams, terrain, *,
     return "\n".join(out) + "\n"
 
 
-def load_model(mjcf: str, terrain) -> "mujoco.MjModel":  # noqa: F821
+def load_model(mjcf: str, terrain) -> mujoco.MjModel:
     """Compile the MJCF and write the terrain's elevation into the height fields
     (MuJoCo stores each row-major, row 0 at −radius_y, in [0, 1] of elevation_z)."""
     # imported here: the scenario (and so every leg and master process) reads the model
@@ -413,6 +416,6 @@ def load_model(mjcf: str, terrain) -> "mujoco.MjModel":  # noqa: F821
     return model
 
 
-def build_model(geometry: Geometry, params: ModelParams, terrain) -> tuple[str, "mujoco.MjModel"]:  # noqa: F821
+def build_model(geometry: Geometry, params: ModelParams, terrain) -> tuple[str, mujoco.MjModel]:
     mjcf = build_mjcf(geometry, params, terrain)
     return mjcf, load_model(mjcf, terrain)
