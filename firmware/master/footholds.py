@@ -47,6 +47,9 @@ class Footholds:
     touchdowns: list = field(default_factory=list)               # (leg, z in O_i) as they happen
     # a measured foot (O_i) in the plan's frame: with levelling, turned level by the IMU
     to_plan: Callable = field(default=lambda leg, p: p)
+    # told of each touchdown as it is booked: (leg, the foot as measured, O_i mm) —
+    # tools/touchdown_roundtrip.py's view; nothing in the walk listens
+    on_touchdown: Callable | None = None
 
     def on_status(self, leg: int, status: C.Status) -> None:
         """A leg's status (its pipelined answer): the foot switch and the joint angles
@@ -63,7 +66,8 @@ class Footholds:
         if seg is None or not self._searching[i] or not self._left_ground[i]:
             return
         q = [v / 100.0 for v in status.q_cdeg]
-        z = float(self.to_plan(self.legs[i], kinematics.fk(self.legs[i], np.radians(q)))[2])
+        p_body = kinematics.fk(self.legs[i], np.radians(q))
+        z = float(self.to_plan(self.legs[i], p_body)[2])
         offset = z - seg.b[2] + self.body_lift_mm
         # the leg stops a landing foot at its switch (P5.3.2), so the touchdown is where
         # it stands: a foot held to an older, higher foothold would stand off the ground
@@ -73,6 +77,8 @@ class Footholds:
         self._searching[i] = False
         self._left_ground[i] = False
         self.touchdowns.append((leg, z))
+        if self.on_touchdown is not None:
+            self.on_touchdown(leg, p_body)
 
     def stands(self, leg: int) -> bool:
         """The leg's foot is down: its switch closed, and not still looking for the

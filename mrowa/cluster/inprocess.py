@@ -35,10 +35,11 @@ class LocalLink:
         pass
 
 
-def loop(opts: RunOptions, progress=lambda t, total: None) -> WorldLoop:
+def loop(opts: RunOptions, progress=lambda t, total: None, unit=None) -> WorldLoop:
     """The run, set up and not yet run: `.run()` gives the summary, and `.stats` keeps
-    what was sampled on the way (the ground truth and joint angles at the gait ticks)."""
-    master = MasterNode(build(opts))
+    what was sampled on the way (the ground truth and joint angles at the gait ticks).
+    `unit`: the master's central unit, built from `opts` by the caller (to watch it)."""
+    master = MasterNode(unit if unit is not None else build(opts))
     links = {}
     for leg in range(1, 7):
         p = LegProcess(leg, opts)
