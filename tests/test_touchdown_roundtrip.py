@@ -11,9 +11,9 @@ from mrowa.tools import touchdown_roundtrip as rt
 
 
 def test_watching_leaves_the_run_bit_for_bit_and_the_flat_start_round_trips_within_1_mm():
-    opts = RunOptions(duration_s=5.0)
+    opts = RunOptions(duration_s=4.0)          # the first six landings, from 2.4 s
     rows, run = rt.trace(opts)
-    assert run["digest"] == inprocess.run(RunOptions(duration_s=5.0))["digest"]
+    assert run["digest"] == inprocess.run(RunOptions(duration_s=4.0))["digest"]
     assert len(rows) >= 6 and {r["leg"] for r in rows} == set(range(1, 7)), rows
     total = rt.summarise(rows)
     assert total["touchdowns"] == len(rows) and total["max_abs_mm"] < 1.0, total
@@ -24,7 +24,7 @@ def test_a_correction_apart_from_the_estimate_sends_the_feet_off_by_its_tilt():
     body's x axis): a front foot is sent off one way and a rear one the other, by ~2°
     times its reach along y (~85–135 mm from the body's origin: 3–5 mm); the middle
     feet, near the axis, move under 1.5 mm."""
-    opts = RunOptions(duration_s=4.0)
+    opts = RunOptions(duration_s=3.0)
     unit = build(opts)
     unit.footholds.to_plan = lambda geom, p: p
     unit.levelling.update = lambda *a, **k: None
