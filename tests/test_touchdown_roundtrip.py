@@ -4,6 +4,8 @@ correction that differs from the estimate shows as the tilt times the foot's rea
 
 import math
 
+import pytest
+
 from mrowa.cluster import inprocess
 from mrowa.cluster.master_node import build
 from mrowa.cluster.options import RunOptions
@@ -43,3 +45,7 @@ def test_a_correction_apart_from_the_estimate_sends_the_feet_off_by_its_tilt():
             rear = off
     assert front * rear < 0, (front, rear)
     assert rt.main(["--start-mm", "5", "nosuch.toml"]) == 2
+    for bad in (["--ber", "5"], ["--seed", "x"], ["--start-mm", "nan"]):
+        with pytest.raises(SystemExit) as e:
+            rt.main(bad)
+        assert e.value.code == 2, bad

@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mrowa.commands.common import positive_number
+from mrowa.commands.common import finite_float, positive_number, seed_value
+from mrowa.commands.run import probability
 from mrowa.errors import InputError
 
 
@@ -67,12 +68,12 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mrowa.tools.touchdown_roundtrip",
                                 description=__doc__.splitlines()[0])
     p.add_argument("scenario", nargs="?", help="scenario file (default: the default course)")
-    p.add_argument("--start-mm", type=float, default=None, help="move the start along the walk, mm")
-    p.add_argument("--seed", type=int, default=1, help="run seed (default 1)")
-    p.add_argument("--ber", type=float, default=None, help="bit error rate on the bus (default none)")
+    p.add_argument("--start-mm", type=finite_float, default=None, help="move the start along the walk, mm")
+    p.add_argument("--seed", type=seed_value, default=1, help="run seed (default 1)")
+    p.add_argument("--ber", type=probability, default=None, help="bit error rate on the bus (default none)")
     p.add_argument("--duration", type=positive_number("s"), default=None,
                    help="simulated seconds (default: the scenario's)")
-    p.add_argument("--over", type=float, default=2.0, help="list touchdowns at least this far off, mm")
+    p.add_argument("--over", type=finite_float, default=2.0, help="list touchdowns at least this far off, mm")
     p.add_argument("--json", action="store_true", help="every row and the summary as JSON")
     a = p.parse_args(argv)
     from mrowa.cluster.options import RunOptions
