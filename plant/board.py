@@ -171,23 +171,17 @@ class LegNode:
         board.set_mechanics(q_rad, qd_rad_s, foot_contact)
         charge = board.charge
         charge[0] = charge[1] = charge[2] = 0.0
+        isr = self.firmware.on_timer
         tick = self.next_tick_ns
+        t = t0
         period = self.tick_ns
-        if tick == t0 and t_end_ns - t0 == period:
-            # the quantum is one servo tick from its start (the default 1 ms quantum,
-            # either coupling): the interrupt, then the circuits over the tick
-            self.firmware.on_timer()
-            board.integrate(period)
-            tick += period
-        else:
-            isr = self.firmware.on_timer
-            t = t0
-            while tick < t_end_ns:
+        while tick < t_end_ns:
+            if tick > t:                 # a quantum that starts on a tick: nothing before it
                 board.integrate(tick - t)
-                t = tick
-                isr()
-                tick += period
-            board.integrate(t_end_ns - t)
+            t = tick
+            isr()
+            tick += period
+        board.integrate(t_end_ns - t)
         self.next_tick_ns = tick
         self.t_ns = t_end_ns
         scale = self._k / ((t_end_ns - t0) * 1e-9)

@@ -24,7 +24,7 @@ from .encoder import COUNTS_PER_RAD, signed_position
 from .footswitch import Debounce
 from .motion import Keypoint, MotionQueue
 from .pd import PD, VEL_SCALE
-from .peripherals import ENCODER_COUNTS, JOINTS, LegPeripherals
+from .peripherals import JOINTS, LegPeripherals
 from .safety import OverCurrent, limit_drive
 
 
@@ -55,7 +55,6 @@ def _joint(j, field="joint") -> int:
 TOUCHDOWN_PRELOAD_MM = 0.0
 TOUCHDOWN_STOP_MS = 30.0
 TOUCHDOWN_SINK_MM_PER_S = 5.0
-_HALF_TURN = ENCODER_COUNTS // 2
 
 
 class LegFirmware:
@@ -143,8 +142,7 @@ class LegFirmware:
             self.at_limit, self.torque_on)
         rows = self._rows if self._rows_of is self.motion else self._servo_rows()
         for j, zero, hist, motion_next, lo, hi_c, overcurrent, pd_output in rows:
-            # the encoder driver's signed_position, inline: counts from the joint's zero
-            pos = (encoder_read(j) - zero + _HALF_TURN) % ENCODER_COUNTS - _HALF_TURN
+            pos = signed_position(encoder_read(j), zero)
             vel = ((pos - hist[slot]) * VEL_SCALE) >> shift    # mean velocity over the window
             hist[slot] = pos
             position[j] = pos
