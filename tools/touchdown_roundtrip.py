@@ -40,9 +40,8 @@ def trace(opts, unit=None) -> tuple[list[dict], dict]:
     unit = unit if unit is not None else build(opts)
     rows: list[dict] = []
 
-    def seen(leg: int, p_body) -> None:
+    def seen(leg: int, p_body, z_level: float) -> None:
         geom = unit.planner.legs[leg - 1]
-        z_level = float(unit.footholds.to_plan(geom, p_body)[2])
         sent = unit.levelling.to_body(geom, np.array([p_body[0], p_body[1], z_level]))
         est = unit.attitude_rpy()
         rows.append({"t_s": unit.next_tick_ns / 1e9, "leg": leg,

@@ -47,8 +47,9 @@ class Footholds:
     touchdowns: list = field(default_factory=list)               # (leg, z in O_i) as they happen
     # a measured foot (O_i) in the plan's frame: with levelling, turned level by the IMU
     to_plan: Callable = field(default=lambda leg, p: p)
-    # told of each touchdown as it is booked: (leg, the foot as measured, O_i mm) —
-    # tools/touchdown_roundtrip.py's view; nothing in the walk listens
+    # told of each touchdown as it is booked: (leg, the foot as measured (O_i, mm), its
+    # height in the plan's frame) — tools/touchdown_roundtrip.py's view; nothing in the
+    # walk listens
     on_touchdown: Callable | None = None
 
     def on_status(self, leg: int, status: C.Status) -> None:
@@ -78,7 +79,7 @@ class Footholds:
         self._left_ground[i] = False
         self.touchdowns.append((leg, z))
         if self.on_touchdown is not None:
-            self.on_touchdown(leg, p_body)
+            self.on_touchdown(leg, p_body, z)
 
     def stands(self, leg: int) -> bool:
         """The leg's foot is down: its switch closed, and not still looking for the
