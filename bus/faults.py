@@ -186,7 +186,7 @@ class Ber(Injector):
         if not n or self.p["ber"] == 0.0:
             return None, n, cs
         hits = self.rng.random(n * 8) < self.p["ber"]
-        return ((lambda data: _flip(data, hits)) if hits.any() else None), n, cs
+        return ((lambda data: _flip(data, hits)) if np.count_nonzero(hits) else None), n, cs
 
 
 @dataclass(frozen=True)
@@ -242,7 +242,7 @@ class GilbertElliott(Injector):
         bad = self.states(n * 8)
         rate = np.where(bad, self.ch.ber_bad, self.ch.ber_good)
         hits = self.rng.random(len(bad)) < rate
-        return ((lambda data: _flip(data, hits)) if hits.any() else None), n, cs
+        return ((lambda data: _flip(data, hits)) if np.count_nonzero(hits) else None), n, cs
 
 
 class StuckAt(Injector):

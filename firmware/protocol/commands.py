@@ -186,6 +186,8 @@ PAYLOAD_LEN = {**{c: 0 for c in _EMPTY}, Cmd.FOOT_TARGET: _TARGET.size,
 def foot_mm_as_sent(p_mm):
     """A foot position as a FOOT_TARGET carries it (P5.3: rounded to 0.1 mm): what the
     leg checks against its reach, so what the master must check too."""
+    if hasattr(p_mm, "tolist"):     # numpy's float64 rounds several times slower than a float
+        p_mm = p_mm.tolist()
     return [round(v * FOOT_MM_SCALE) / FOOT_MM_SCALE for v in p_mm]
 
 

@@ -204,6 +204,9 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None,
     t_wall0 = time.monotonic()
     env = dict(os.environ)
     env.setdefault("PYTHONHASHSEED", "0")
+    # each node is one thread: numpy's OpenBLAS would start a pool of threads per core in
+    # all eight and never use it (measured: 0.14 s less CPU for a 1 s run without them)
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
     cfg = ["--config-fd", str(config)]
     try:
         # an outside leg's link is a listening socket the world accepts on

@@ -25,9 +25,10 @@ class TruthLog:
         self.t_ns = np.zeros(2 * capacity, dtype=np.int64)
         self.values = np.zeros((2 * capacity, CHANNELS))
         self.count = 0                      # records appended so far
+        self._latest_ns = 0                 # the last record's time (a Python int: read every timestep)
 
     def append(self, t_ns: int, accel_m_s2, gyro_rad_s, magn_tesla) -> None:
-        if self.count and t_ns <= self.latest_ns:
+        if self.count and t_ns <= self._latest_ns:
             raise ValueError(f"truth at {t_ns} ns is not after the last record")
         i = self.count % self.capacity
         v = self.values[i]
@@ -37,6 +38,7 @@ class TruthLog:
         v[6:9] *= GAUSS_PER_TESLA
         self.values[i + self.capacity] = v
         self.t_ns[i] = self.t_ns[i + self.capacity] = t_ns
+        self._latest_ns = t_ns
         self.count += 1
 
     def _window(self) -> slice:
@@ -54,7 +56,7 @@ class TruthLog:
     def latest_ns(self) -> int:
         if self.count == 0:
             raise LookupError("no truth recorded yet")
-        return int(self.t_ns[(self.count - 1) % self.capacity])
+        return self._latest_ns
 
     def at(self, times_ns: np.ndarray) -> np.ndarray:
         """(k, 9): the latest record at or before each time (sorted, within the ring)."""

@@ -73,6 +73,7 @@ class NodeUnderTest:
         listener.bind(path)
         listener.listen(1)
         env = dict(os.environ, MROWA_SOCKET=path, MROWA_LEG=str(leg), MROWA_CONFIG=str(config))
+        env.setdefault("OPENBLAS_NUM_THREADS", "1")     # as mrowa run's nodes (launcher.py)
         try:
             # the node's stdout goes to our stderr: stdout carries the report (--json)
             self.proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
