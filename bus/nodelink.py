@@ -407,7 +407,7 @@ def unpack_advance_master(data: bytes) -> AdvanceMaster:
     return AdvanceMaster(t_end, frames, _unpack_uart(data, off, "ADVANCE_MASTER"))
 
 
-_DONE_M = struct.Struct("<BB3d3dqBB")  # state, failed_leg, commanded x/y/heading, attitude
+_DONE_M = struct.Struct("<BBB3d3dqBB")  # state, failed_leg, halt cause, commanded x/y/heading, attitude
                                        # roll/pitch/yaw, idle_until_ns, n_verdicts, n_xfers
 _NO_ATTITUDE = (math.nan, math.nan, math.nan)       # on the wire: no estimate
 
@@ -422,11 +422,12 @@ class DoneMaster:
     idle_until_ns: int = 0                          # nothing to do before this time
     uart: bytes = b""                               # bytes the master's UART sends to the host
     attitude_rad: tuple[float, float, float] | None = None   # the IMU's estimate, if any
+    halt_cause: int = 0                             # error_policy.HALT_*; 0: not halted
 
 
 def pack_done_master(d: DoneMaster) -> bytes:
     parts = [_header(DONE_MASTER),
-             _DONE_M.pack(d.state, d.failed_leg, *d.commanded,
+             _DONE_M.pack(d.state, d.failed_leg, d.halt_cause, *d.commanded,
                           *(d.attitude_rad if d.attitude_rad is not None else _NO_ATTITUDE),
                           d.idle_until_ns,
                           len(d.verdicts),
@@ -445,12 +446,12 @@ def unpack_done_master(data: bytes) -> DoneMaster:
     except struct.error as e:
         raise LinkError(f"DONE_MASTER: {e}") from None
     off += _DONE_M.size
-    n_verd, n_xfer = v[9], v[10]
+    n_verd, n_xfer = v[10], v[11]
     verdicts = [b != 0 for b in data[off:off + n_verd]]
     if len(verdicts) != n_verd:
         raise LinkError("DONE_MASTER: verdicts run past the message end")
     off += n_verd
     xfers, off = _frames(data, off, n_xfer, _XFER, "DONE_MASTER")
-    return DoneMaster(v[0], v[1], v[2:5], verdicts, [(c, m, f) for c, m, f in xfers], v[8],
+    return DoneMaster(v[0], v[1], v[3:6], verdicts, [(c, m, f) for c, m, f in xfers], v[9],
                       _unpack_uart(data, off, "DONE_MASTER"),
-                      None if math.isnan(v[5]) else v[5:8])
+                      None if math.isnan(v[6]) else v[6:9], v[2])

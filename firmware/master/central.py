@@ -17,7 +17,7 @@ import numpy as np
 from mrowa.firmware import kinematics
 from mrowa.firmware.master import walk
 from mrowa.firmware.master.attitude import Attitude
-from mrowa.firmware.master.error_policy import ErrorPolicy
+from mrowa.firmware.master.error_policy import HALT_LINK, HALT_OVERCURRENT, ErrorPolicy
 from mrowa.firmware.master.footholds import Footholds
 from mrowa.firmware.master.imu import IMU_CS, ImuDriver
 from mrowa.firmware.master.levelling import Levelling, tilt_rotation, to_level
@@ -65,6 +65,11 @@ class MasterSettings:
     imu_fitted: bool = True
     levelling: bool = True
     max_calibration_wait_ns: int = 2_000_000_000
+    # a leg whose joint tripped its overcurrent protection is re-armed (_rearm), at most
+    # this many times within this long; one more trip halts the walk: a joint that
+    # keeps tripping is stalled, not loaded hard for a moment
+    rearm_max: int = 3
+    rearm_window_ns: int = 10_000_000_000
 
 
 class CentralUnit:
@@ -79,10 +84,13 @@ class CentralUnit:
         self.ticks = 0
         self.state = MasterState.STANDING
         self.failed_leg = 0
+        self.halt_cause = 0              # nodelink.HALT_*: why the walk was halted
         self.halt_reason = ""
         self.halt_t_ns: int | None = None
         self.last_status: dict[int, C.Status] = {}
         self._startup_tick = {leg: 0 for leg in LEGS}
+        self._rearm_sent: dict[int, object] = {}     # the re-arming command last sent a leg
+        self.rearms: dict[int, list[int]] = {leg: [] for leg in LEGS}   # when each was re-armed
         # the gains each leg has confirmed (by accepting a SET_GAINS), and last sent
         self._gains = {leg: (settings.kp, settings.kd) for leg in LEGS}
         self._gains_sent = dict(self._gains)
@@ -113,6 +121,35 @@ class CentralUnit:
         if k == 1:
             return C.SetGains(self.settings.kp, self.settings.kd)
         return C.TorqueEnable()
+
+    def _rearm(self, leg: int, t_ns: int):
+        """A leg reporting OVERCURRENT has a joint whose drive its firmware cut (P8.4);
+        left so, the joint hangs dead under the walk, its neighbours take its load and
+        trip in turn (the course's stalls on the ramp, docs/cluster.md). TORQUE_ENABLE
+        gives the joint its drive back, holding where it is (P8.4, P5.5), then CLEAR_FAULTS
+        clears the latched flag, so that a next trip shows (P5.11); each in place of one
+        foot target, as the gains are (the leg's segment runs two ticks ahead). A leg that
+        would be re-armed more than rearm_max times within rearm_window_ns halts the walk."""
+        st = self.last_status.get(leg)
+        last = self._rearm_sent.pop(leg, None)
+        if st is None or not st.flags & C.Flag.OVERCURRENT:
+            return None
+        if isinstance(last, C.TorqueEnable):
+            cmd = C.ClearFaults()
+        elif isinstance(last, C.ClearFaults):
+            return None                 # the answer to it is still on the way (P1.3)
+        else:
+            done = self.rearms[leg]
+            recent = [t for t in done if t_ns - t < self.settings.rearm_window_ns]
+            if len(recent) >= self.settings.rearm_max:
+                if self.state != MasterState.HALTED:
+                    self._halt(leg, f"overcurrent tripped {len(recent) + 1} times within "
+                                    f"{self.settings.rearm_window_ns / 1e9:g} s", HALT_OVERCURRENT)
+                return None
+            done.append(t_ns)
+            cmd = C.TorqueEnable()
+        self._rearm_sent[leg] = cmd
+        return cmd
 
     def on_frames(self, frames: list[tuple[int, int, bytes]]) -> list[bool]:
         """The MISO frames the last boundary clocked in (transfer time, chip-select,
@@ -150,11 +187,12 @@ class CentralUnit:
             self._halt(leg, reason)
         return reply.accepted
 
-    def _halt(self, leg: int, reason: str) -> None:
+    def _halt(self, leg: int, reason: str, cause: int = HALT_LINK) -> None:
         self.state = MasterState.HALTED
         self.failed_leg = leg
+        self.halt_cause = cause
         self.halt_reason = (f"leg {leg}: {reason} for {self.settings.k_ticks} gait ticks "
-                            f"in a row")
+                            f"in a row" if cause == HALT_LINK else f"leg {leg}: {reason}")
         self.halt_t_ns = self.next_tick_ns
         self.planner.halt(self.next_tick_ns)
 
@@ -298,6 +336,8 @@ class CentralUnit:
                  else (self.settings.kp, self.settings.kd))
         for leg in LEGS:
             cmd = self._startup(leg)
+            if cmd is None and self.state != MasterState.HALTED:
+                cmd = self._rearm(leg, t_ns)
             if cmd is None and self._gains[leg] != gains and self.ticks % 3 == leg % 3:
                 # one tick without a target is harmless: the leg's segment runs two ahead
                 cmd = C.SetGains(*gains)

@@ -12,6 +12,10 @@ from dataclasses import dataclass, field
 
 GOOD, BAD = "good", "bad"
 
+# why the master halted the walk (DONE_MASTER carries it to the world)
+HALT_LINK = 1                  # a leg's answers were bad for K gait ticks in a row
+HALT_OVERCURRENT = 2           # a leg's joint kept tripping its overcurrent protection
+
 
 @dataclass
 class LegHealth:

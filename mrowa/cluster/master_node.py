@@ -75,7 +75,7 @@ class MasterNode:
                 state = MasterState.STANDING
         return nodelink.pack_done_master(nodelink.DoneMaster(
             state, u.failed_leg, u.planner.commanded_mm_rad, verdicts, transfers,
-            u.next_tick_ns, tx, u.attitude_rpy()))
+            u.next_tick_ns, tx, u.attitude_rpy(), u.halt_cause))
 
 
 def main(argv: list[str] | None = None) -> int:

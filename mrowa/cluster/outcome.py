@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from mrowa.firmware.master.error_policy import HALT_OVERCURRENT
+
 
 @dataclass(frozen=True)
 class Events:
@@ -22,6 +24,7 @@ class Events:
     failed_leg: int = 0
     reached_end: bool = True             # the scenario's duration, or its commands done
     cut_short: str = ""                  # why not, when not
+    halt_cause: int = 0                  # error_policy.HALT_*: why the master halted
 
 
 def judge(expect, r: dict, ev: Events) -> tuple[list[str], dict]:
@@ -44,9 +47,10 @@ def judge(expect, r: dict, ev: Events) -> tuple[list[str], dict]:
     halts = int(ev.halt_ns is not None)
     check("halts", expect.halts, halts, halts <= expect.halts)
     if halts > expect.halts:
-        problems.append(f"the master stopped the walk at t = {ev.halt_ns / 1e9:.3f} s: leg "
-                        f"{ev.failed_leg} failed its link; 1 halt, {expect.halts} allowed "
-                        f"([expect] halts)")
+        why = (f"a joint of leg {ev.failed_leg} kept tripping its overcurrent protection"
+               if ev.halt_cause == HALT_OVERCURRENT else f"leg {ev.failed_leg} failed its link")
+        problems.append(f"the master stopped the walk at t = {ev.halt_ns / 1e9:.3f} s: {why}; "
+                        f"1 halt, {expect.halts} allowed ([expect] halts)")
 
     margin = r.get("min_stability_margin_mm")
     if expect.min_margin_mm is not None:

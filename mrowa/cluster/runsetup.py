@@ -40,6 +40,7 @@ class RunSetup:
     faults: faults_mod.FaultChain
     coupling: str = "windowed"     # docs/node-link.md: "windowed" or "tight"
     intended_mm: dict[int, list] = field(default_factory=dict)   # leg -> [(due ns, target)]
+    faults_cleared: list = field(default_factory=lambda: [0] * 6)  # CLEAR_FAULTS sent, per leg
     output_error: str | None = None      # the --out file that could not be written
 
     @property
@@ -93,6 +94,8 @@ class RunSetup:
             due = t_ns + cmd.move_ms * 1_000_000
             self.intended_mm.setdefault(cs + 1, []).append(
                 (due, np.array([cmd.x_mm, cmd.y_mm, cmd.z_mm])))
+        elif isinstance(cmd, C.ClearFaults):   # the master re-arming a tripped joint
+            self.faults_cleared[cs] += 1
 
     def foot_errors_mm(self, q: np.ndarray, t_ns: int) -> list[float]:
         """Per leg: distance between the measured foot (FK of the true joint angles, in
@@ -184,6 +187,9 @@ class RunSetup:
             "max_foot_error_mm": stats.max_foot_error_mm if n_err else None,
             "rms_foot_error_mm": math.sqrt(stats.sum_sq_foot_error / n_err) if n_err else None,
             "dead_legs": [i for i, leg in legs.items() if not leg.alive],
+            # per leg 1..6: how often the master cleared its faults, re-arming a joint
+            # whose overcurrent protection had tripped (docs/cluster.md)
+            "faults_cleared": list(self.faults_cleared),
             "problems": problems,
             "files": files,
             "digest": h.hexdigest(),

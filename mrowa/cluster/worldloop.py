@@ -266,6 +266,7 @@ class WorldLoop:
         self.end_ns = setup.duration_ns
         self.halted_at: int | None = None
         self.halted_leg = 0
+        self.halted_cause = 0
         self.done_at: int | None = None
         self.next_sample = 0
         self.next_progress = 0
@@ -462,6 +463,7 @@ class WorldLoop:
             # a problem unless the scenario's [expect] allows it (mrowa/cluster/outcome.py)
             self.halted_at = t_end
             self.halted_leg = self.failed_leg
+            self.halted_cause = dm.halt_cause
             self.end_ns = min(self.end_ns, t_end + HOLD_AFTER_HALT_NS)
         if self.master_state == MasterState.DONE and self.done_at is None:
             self.done_at = t_end
@@ -705,7 +707,7 @@ class WorldLoop:
             f"distance and heading not judged: the run ended at t = {self.t / 1e9:.3f} s, "
             f"before the scenario's {sc.duration_s:g} s and with its walk not done")
         return outcome.Events(self.stats.fall_ns, self.stats.fall_why, self.halted_at,
-                              self.halted_leg, reached, why)
+                              self.halted_leg, reached, why, self.halted_cause)
 
     def _output_failed(self, problem: str) -> None:
         """An output file could not be written: the run stops, every trace is given up
