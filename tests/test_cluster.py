@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from mrowa.firmware.protocol import commands as C
 from mrowa.scenario import DEFAULT_WINDOW_NS
 
 FLAT = """
@@ -149,16 +150,18 @@ def test_default_scenario_climbs_the_step_and_the_ramp(default_course):
     assert r["body_rise_mm"] == pytest.approx(body[-1, 2] - body[0, 2])
     for f in ("path.png", "joints_leg1.png", "gait_timing.png", "frames.jsonl"):
         assert (tmp_path / f).stat().st_size > 0
+    # a joint that tripped its overcurrent protection on the way was re-armed: no leg
+    # ends with one (central.py, _rearm; the summary counts the re-arms)
+    unit = run.master.unit
+    assert not any(st.flags & C.Flag.OVERCURRENT for st in unit.last_status.values())
+    assert sum(r["faults_cleared"]) == sum(len(t) for t in unit.rearms.values())
 
 
-@pytest.mark.xfail(strict=True, reason="the default run (windowed, 10 ms) dips below zero at "
-                   "119 of 9001 ticks, the least -6.0 mm; the same code in tight coupling at "
-                   "none (least +12.2 mm) but ends 17 deg off its heading: one trajectory of a "
-                   "chaotic walk, judged on the course matrix (docs/cluster.md)")
 def test_default_scenario_stability_margin_never_below_zero(default_course):
     """The wave gait over the step and the ramp (five feet down), the leg stopping a
     landing foot at its switch and its floor following the body's lift (P5.3.2), the
-    body level. Strict: once the margin holds, this says so."""
+    body level, a tripped joint re-armed. Measured: least 11.9 mm (docs/cluster.md; the
+    course matrix's other starts still dip below zero for a tick or a few)."""
     r = default_course[0].result
     assert r["stability_ticks_below_zero"] == 0, (r["stability_ticks_below_zero"], r["stability_ticks"])
     assert r["min_stability_margin_mm"] >= 0.0, r["min_stability_margin_mm"]

@@ -84,7 +84,7 @@ class CentralUnit:
         self.ticks = 0
         self.state = MasterState.STANDING
         self.failed_leg = 0
-        self.halt_cause = 0              # nodelink.HALT_*: why the walk was halted
+        self.halt_cause = 0              # error_policy.HALT_*: why the walk was halted
         self.halt_reason = ""
         self.halt_t_ns: int | None = None
         self.last_status: dict[int, C.Status] = {}
