@@ -112,7 +112,7 @@ def walk_with_trips(tmp_path, leg: int, joint: int, at_s: list[float]):
     return lp.run(), unit, firmware, cut_seen
 
 
-def test_a_joint_tripped_on_the_walk_is_re_armed_and_the_walk_goes_on(tmp_path):
+def test_a_joint_tripped_on_the_walk_is_re_armed_and_the_walk_goes_on(tmp_path, capsys):
     r, unit, firmware, cut = walk_with_trips(tmp_path, leg=3, joint=1, at_s=[2.0])
     assert cut and cut[0] <= 2.02 * S                      # the firmware cut the femur
     # re-armed within three gait ticks of the trip: its answer is read a tick later
@@ -124,6 +124,12 @@ def test_a_joint_tripped_on_the_walk_is_re_armed_and_the_walk_goes_on(tmp_path):
     assert unit.state != MasterState.HALTED and r["problems"] == [] and r["falls"] == 0
     assert r["distance_m"] == pytest.approx(0.15, rel=0.1)
     assert r["faults_cleared"] == [0, 0, 1, 0, 0, 0]      # the summary counts it
+    from mrowa.commands.run import print_summary
+    # and `mrowa run` prints it (with the launcher's own timings, which the twin lacks)
+    print_summary({**r, "wall_s": 1.0, "rtf": 1.0, "loop_rtf": 1.0, "startup_s": 1.0,
+                   "sync_efficiency": 1.0})
+    printed = capsys.readouterr().out.splitlines()
+    assert "overcurrent trips re-armed by the master: leg 3 ×1" in printed, printed
 
 
 def test_a_joint_that_trips_four_times_in_ten_seconds_halts_the_run_naming_its_leg(tmp_path):

@@ -235,6 +235,10 @@ def print_summary(r: dict) -> None:
     if r.get("max_foot_error_mm") is not None:
         print(f"foot tracking: max error {r['max_foot_error_mm']:.1f} mm; corrupted commands "
               f"that reached a joint: {r['corrupted_commands_applied']}")
+    cleared = r.get("faults_cleared") or []
+    if any(cleared):
+        print("overcurrent trips re-armed by the master: "
+              + ", ".join(f"leg {leg} ×{n}" for leg, n in enumerate(cleared, 1) if n))
     if r.get("body_tilt_max_deg") is not None:
         ramp = r.get("body_tilt_ramp_max_deg")
         att = ("none compared" if r.get("attitude_rms_deg") is None else
