@@ -407,8 +407,8 @@ def unpack_advance_master(data: bytes) -> AdvanceMaster:
     return AdvanceMaster(t_end, frames, _unpack_uart(data, off, "ADVANCE_MASTER"))
 
 
-_DONE_M = struct.Struct("<BBB3d3dqBB")  # state, failed_leg, halt cause, commanded x/y/heading, attitude
-                                       # roll/pitch/yaw, idle_until_ns, n_verdicts, n_xfers
+_DONE_M = struct.Struct("<BBB3d3dqBB")  # state, failed_leg, halt cause, commanded x/y/heading,
+                                        # attitude roll/pitch/yaw, idle_until_ns, n_verdicts, n_xfers
 _NO_ATTITUDE = (math.nan, math.nan, math.nan)       # on the wire: no estimate
 
 

@@ -131,6 +131,8 @@ def test_node_link_carries_uart_bytes_and_stays_the_same_without():
     assert packed[:len(plain)] == plain and NL.unpack_advance_master(packed) == b
     d = NL.DoneMaster(1, 0, (1.0, 2.0, 0.5), [True], [(0, 1, b"xy")], uart=b"\x05\x00")
     assert NL.unpack_done_master(NL.pack_done_master(d)) == d
+    halted = NL.DoneMaster(2, 4, (1.0, 2.0, 0.5), [], [], 7, b"", (0.1, -0.2, 0.3), halt_cause=2)
+    assert NL.unpack_done_master(NL.pack_done_master(halted)) == halted   # the halt's cause too
     with pytest.raises(NL.LinkError, match="UART block"):
         NL.unpack_done_master(NL.pack_done_master(d) + b"!")
 
