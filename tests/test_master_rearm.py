@@ -10,6 +10,7 @@ from mrowa.cluster.master_node import build
 from mrowa.cluster.options import RunOptions
 from mrowa.firmware.master.central import MasterState
 from mrowa.firmware.protocol import commands as C
+from mrowa.tools.coupling_study import FLAT_TERRAIN
 
 F = C.Flag
 S = 1_000_000_000
@@ -70,20 +71,8 @@ def test_trips_further_apart_than_the_window_are_each_re_armed(unit):
     assert unit.state != MasterState.HALTED and len(unit.rearms[1]) == 6
 
 
-FLAT_WALK = """
-[scenario]
-name = "flat, 150 mm"
-duration_s = 7.0
-[terrain]
-cell_mm = 10.0
-x_range_mm = [-800.0, 800.0]
-y_range_mm = [-800.0, 1600.0]
-base_depth_mm = 50.0
-features = []
-[[commands]]
-at_s = 0.2
-walk_mm = 150.0
-"""
+FLAT_WALK = ("[scenario]\nname = \"flat, 150 mm\"\nduration_s = 7.0\n" + FLAT_TERRAIN
+             + "[[commands]]\nat_s = 0.2\nwalk_mm = 150.0\n")
 
 
 def walk_with_trips(tmp_path, leg: int, joint: int, at_s: list[float]):
