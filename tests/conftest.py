@@ -72,9 +72,18 @@ def default_course(tmp_path_factory):
     return twin.run(RunOptions(out_dir=str(out))), out
 
 
+# costly module- or session-scoped runs, shared by several tests: fixture -> xdist group
+SHARED_RUNS = {"default_course": "default-course",
+               "builtin_run": "conformance-builtin",          # tests/test_conformance.py
+               "corrupted": "uart-corrupted"}                 # tests/test_host_mapping.py
+
+
 def pytest_collection_modifyitems(config, items):
     """Under `-n 2` (pyproject.toml), the tests of one costly shared run go to one worker,
     so the run is made once."""
     for item in items:
-        if "default_course" in getattr(item, "fixturenames", ()):
-            item.add_marker(pytest.mark.xdist_group("default-course"))
+        names = getattr(item, "fixturenames", ())
+        for fixture, group in SHARED_RUNS.items():
+            if fixture in names:
+                item.add_marker(pytest.mark.xdist_group(group))
+                break

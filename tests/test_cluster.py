@@ -54,12 +54,20 @@ def short_walk(tmp_path_factory):
     return scenario(d, "short", 4.0, "[[commands]]\nat_s = 0.2\nwalk_mm = 120.0\n")
 
 
-def test_same_seed_same_digest_and_another_seed_another_with_faults(short_walk):
+@pytest.fixture(scope="module")
+def faulty_walk(short_walk):
+    """The short walk through the eight processes at the default coupling (windowed), with
+    bit errors on the bus: seed 11, 2 s. The determinism test and the twin's share it."""
+    return mrowa_run(short_walk, "--seed", "11", "--ber", "1e-3", "--duration", "2")
+
+
+@pytest.mark.xdist_group("faulty-walk")         # its one run of the shared fixture
+def test_same_seed_same_digest_and_another_seed_another_with_faults(short_walk, faulty_walk):
     """Windowed coupling, the default (tight coupling: the twin's test below, and a 1 ms
     window is the tight run)."""
-    a = mrowa_run(short_walk, "--seed", "7", "--ber", "1e-3")
-    b = mrowa_run(short_walk, "--seed", "7", "--ber", "1e-3")
-    c = mrowa_run(short_walk, "--seed", "8", "--ber", "1e-3")
+    a = faulty_walk
+    b = mrowa_run(short_walk, "--seed", "11", "--ber", "1e-3", "--duration", "2")
+    c = mrowa_run(short_walk, "--seed", "12", "--ber", "1e-3", "--duration", "2")
     for code, res, err in (a, b, c):
         assert res is not None, err
         assert res["coupling"] == "windowed" and res["window_ns"] == DEFAULT_WINDOW_NS
@@ -72,7 +80,7 @@ def test_same_seed_same_digest_and_another_seed_another_with_faults(short_walk):
 
 
 def test_summary_fields_and_ledger_invariant(short_walk):
-    code, r, err = mrowa_run(short_walk, "--seed", "3")
+    code, r, err = mrowa_run(short_walk, "--seed", "3", "--duration", "2")
     assert code == 0, err
     for k in ("sim_s", "wall_s", "rtf", "distance_m", "heading_deg", "falls",
               "min_stability_margin_mm", "ledger", "digest"):
@@ -82,7 +90,7 @@ def test_summary_fields_and_ledger_invariant(short_walk):
                                              "corrupted_rejected", "corrupted_accepted"))
     assert t["clean_rejected"] == 0 and t["corrupted_accepted"] == 0
     assert r["falls"] == 0
-    # the margin is sampled once per gait tick (50 Hz over the 4 s scenario)
+    # the margin is sampled once per gait tick (50 Hz over the 2 s run)
     assert r["stability_ticks"] == pytest.approx(r["sim_s"] * 50, abs=1)
     assert r["stability_ticks_below_zero"] == 0 and r["min_stability_margin_mm"] >= 0.0
     assert abs(r["body_rise_mm"]) < 5.0                  # flat ground
@@ -181,8 +189,8 @@ def test_the_course_is_climbed_from_a_start_10_mm_back():
 
 
 def test_crc_none_lets_corrupted_targets_reach_the_joints_default_crc_does_not(short_walk):
-    none = twin_run(short_walk, crc="none", ber=1e-3, seed=5)
-    dflt = twin_run(short_walk, ber=1e-3, seed=5)
+    none = twin_run(short_walk, crc="none", ber=1e-3, seed=5, duration_s=2.0)
+    dflt = twin_run(short_walk, ber=1e-3, seed=5, duration_s=2.0)
     def legs_escaped(r):
         return sum(row[d]["corrupted_accepted"] for row in r["ledger"]["legs"] for d in ("mosi", "miso"))
 
@@ -333,15 +341,19 @@ def test_kill_9_of_the_launcher_leaves_no_process_and_no_file(tmp_path):
     assert list(tmp.iterdir()) == []
 
 
+@pytest.mark.xdist_group("faulty-walk")
 @pytest.mark.parametrize("coupling", ["windowed", "tight"])
-def test_the_in_process_twin_gives_the_same_run_bit_for_bit(short_walk, coupling):
+def test_the_in_process_twin_gives_the_same_run_bit_for_bit(short_walk, faulty_walk, coupling):
     from mrowa.cluster import inprocess
     from mrowa.cluster.options import RunOptions
-    code, r, err = mrowa_run(short_walk, "--seed", "11", "--ber", "1e-3", "--duration", "2",
-                             "--coupling", coupling)
+    # windowed is the default the shared run has; tight is asked for
+    code, r, err = (faulty_walk if coupling == "windowed" else
+                    mrowa_run(short_walk, "--seed", "11", "--ber", "1e-3", "--duration", "2",
+                              "--coupling", coupling))
     twin = inprocess.run(RunOptions(scenario_path=short_walk, seed=11, ber=1e-3, duration_s=2.0,
                                     coupling=coupling))
     assert r is not None, err
+    assert r["coupling"] == coupling
     assert twin["digest"] == r["digest"]
     assert twin["ledger"] == r["ledger"]
 
@@ -355,7 +367,7 @@ def test_a_1_ms_window_is_the_tight_run_bit_for_bit(tmp_path):
     from mrowa.cluster.options import RunOptions
     sc = tmp_path / "w1.toml"
     sc.write_text("[cluster]\nwindow_ms = 1\n")
-    runs = [inprocess.run(RunOptions(scenario_path=str(sc), seed=3, ber=1e-3, duration_s=2.0,
+    runs = [inprocess.run(RunOptions(scenario_path=str(sc), seed=3, ber=1e-3, duration_s=1.0,
                                      coupling=c)) for c in ("tight", "windowed")]
     assert runs[0]["digest"] == runs[1]["digest"] and runs[0]["ledger"] == runs[1]["ledger"]
     assert runs[0]["ledger"]["totals"]["corrupted_rejected"] > 0

@@ -54,9 +54,11 @@ def test_a_temporary_folder_too_long_for_a_socket_exits_2_naming_it(tmp_path):
 
 
 def test_the_built_in_leg_through_leg_node_is_the_plain_run_bit_for_bit(tmp_path):
-    code, plain, err = run(tmp_path)
+    # 2 s: standing, then walking, is enough for a digest to tell (the walk of 5 s
+    # is the minimal leg's, below, which needs the distance)
+    code, plain, err = run(tmp_path, "--duration", "2")
     assert code == 0, err[-1500:]
-    code, outside, err = run(tmp_path, "--leg-node", f"3={BUILT_IN}")
+    code, outside, err = run(tmp_path, "--duration", "2", "--leg-node", f"3={BUILT_IN}")
     assert code == 0, err[-1500:]
     assert outside["digest"] == plain["digest"]
     assert outside["falls"] == 0 and outside["problems"] == []
