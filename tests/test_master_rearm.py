@@ -17,8 +17,8 @@ S = 1_000_000_000
 TICK = 20_000_000
 
 
-def status(flags) -> C.Status:
-    return C.Status(seq=1, leg=2, command=int(C.Cmd.FOOT_TARGET), result=C.Result.OK,
+def status(flags, command=C.Cmd.FOOT_TARGET) -> C.Status:
+    return C.Status(seq=1, leg=2, command=int(command), result=C.Result.OK,
                     flags=F(flags), crc_errors=0, rejects=0, q_cdeg=(0, 0, 0))
 
 
@@ -42,6 +42,34 @@ def test_a_tripped_leg_gets_torque_enable_then_clear_faults_then_targets_again(u
     assert unit._rearm(2, 10 * S + 3 * TICK) is None
     assert unit.rearms[2] == [10 * S] and all(not unit.rearms[k] for k in (1, 3, 4, 5, 6))
     assert unit.state != MasterState.HALTED
+
+
+def test_a_lost_clear_faults_is_sent_again_as_the_same_trip(unit):
+    tripped = F.TORQUE_ENABLED | F.OVERCURRENT
+    unit.last_status[2] = status(tripped)
+    assert isinstance(unit._rearm(2, 10 * S), C.TorqueEnable)
+    assert isinstance(unit._rearm(2, 10 * S + TICK), C.ClearFaults)
+    assert unit._rearm(2, 10 * S + 2 * TICK) is None
+    # the CLEAR_FAULTS frame was lost: the answer read is to the next foot target, the
+    # latch still set. Re-armed again, the same trip: not a second one toward the halt
+    unit.last_status[2] = status(tripped, C.Cmd.FOOT_TARGET)
+    assert isinstance(unit._rearm(2, 10 * S + 3 * TICK), C.TorqueEnable)
+    assert isinstance(unit._rearm(2, 10 * S + 4 * TICK), C.ClearFaults)
+    assert unit._rearm(2, 10 * S + 5 * TICK) is None
+    unit.last_status[2] = status(F.TORQUE_ENABLED, C.Cmd.CLEAR_FAULTS)
+    assert unit._rearm(2, 10 * S + 6 * TICK) is None
+    assert unit.rearms[2] == [10 * S]
+
+
+def test_a_joint_tripping_again_once_its_clear_faults_is_answered_is_a_second_trip(unit):
+    tripped = F.TORQUE_ENABLED | F.OVERCURRENT
+    unit.last_status[2] = status(tripped)
+    assert isinstance(unit._rearm(2, 10 * S), C.TorqueEnable)
+    assert isinstance(unit._rearm(2, 10 * S + TICK), C.ClearFaults)
+    assert unit._rearm(2, 10 * S + 2 * TICK) is None
+    unit.last_status[2] = status(tripped, C.Cmd.CLEAR_FAULTS)    # answered, and latched again
+    assert isinstance(unit._rearm(2, 10 * S + 3 * TICK), C.TorqueEnable)
+    assert unit.rearms[2] == [10 * S, 10 * S + 3 * TICK]
 
 
 def rearm_once(unit, leg: int, t_ns: int):

@@ -91,6 +91,7 @@ class CentralUnit:
         self._startup_tick = {leg: 0 for leg in LEGS}
         self._rearm_sent: dict[int, object] = {}     # the re-arming command last sent a leg
         self.rearms: dict[int, list[int]] = {leg: [] for leg in LEGS}   # when each was re-armed
+        self._clearing: set[int] = set()    # legs sent CLEAR_FAULTS, its answer not yet read
         # the gains each leg has confirmed (by accepting a SET_GAINS), and last sent
         self._gains = {leg: (settings.kp, settings.kd) for leg in LEGS}
         self._gains_sent = dict(self._gains)
@@ -129,24 +130,33 @@ class CentralUnit:
         gives the joint its drive back, holding where it is (P8.4, P5.5), then CLEAR_FAULTS
         clears the latched flag, so that a next trip shows (P5.11); each in place of one
         foot target, as the gains are (the leg's segment runs two ticks ahead). A leg that
-        would be re-armed more than rearm_max times within rearm_window_ns halts the walk."""
+        would be re-armed more than rearm_max times within rearm_window_ns halts the walk.
+        A CLEAR_FAULTS whose answer never came (the frame lost on the bus) leaves the same
+        trip latched: it is re-armed again without counting as another."""
         st = self.last_status.get(leg)
         last = self._rearm_sent.pop(leg, None)
         if st is None or not st.flags & C.Flag.OVERCURRENT:
+            self._clearing.discard(leg)             # cleared, or never tripped
             return None
         if isinstance(last, C.TorqueEnable):
             cmd = C.ClearFaults()
+            self._clearing.add(leg)
         elif isinstance(last, C.ClearFaults):
             return None                 # the answer to it is still on the way (P1.3)
         else:
-            done = self.rearms[leg]
-            recent = [t for t in done if t_ns - t < self.settings.rearm_window_ns]
-            if len(recent) >= self.settings.rearm_max:
-                if self.state != MasterState.HALTED:
-                    self._halt(leg, f"overcurrent tripped {len(recent) + 1} times within "
-                                    f"{self.settings.rearm_window_ns / 1e9:g} s", HALT_OVERCURRENT)
-                return None
-            done.append(t_ns)
+            # still latched: the joint tripped again after our CLEAR_FAULTS was answered
+            # (or it is a first trip), or that frame was lost and this is the same trip
+            lost = leg in self._clearing and st.command != C.Cmd.CLEAR_FAULTS
+            self._clearing.discard(leg)
+            if not lost:
+                done = self.rearms[leg]
+                recent = [t for t in done if t_ns - t < self.settings.rearm_window_ns]
+                if len(recent) >= self.settings.rearm_max:
+                    if self.state != MasterState.HALTED:
+                        self._halt(leg, f"overcurrent tripped {len(recent) + 1} times within "
+                                        f"{self.settings.rearm_window_ns / 1e9:g} s", HALT_OVERCURRENT)
+                    return None
+                done.append(t_ns)
             cmd = C.TorqueEnable()
         self._rearm_sent[leg] = cmd
         return cmd
