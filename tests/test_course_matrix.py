@@ -30,6 +30,7 @@ def test_a_row_is_the_run_it_names(tmp_path):
     for r in rows.values():
         assert r["stability_ticks"] == pytest.approx(100, abs=1)   # 2 s of 50 Hz gait ticks
         assert r["stability_ticks_below_zero"] == 0 and r["falls"] == 0
+        assert r["map_rmse_mm"] is None or r["map_rmse_mm"] >= 0.0    # the host's map, if any cell
     assert doc["summary"]["runs"] == 2 and doc["summary"]["climbed"] == 0
     # the results file makes a re-run resume: nothing is run again
     assert len(out.read_text().splitlines()) == 2
@@ -70,11 +71,13 @@ def test_an_unwritable_results_file_exits_2_naming_out(tmp_path):
 
 
 def test_summary_counts_what_the_rows_show():
-    def rec(rise, falls, below, margin, heading):
+    def rec(rise, falls, below, margin, heading, map_mm):
         return {"status": "ok", "result": {"body_rise_mm": rise, "falls": falls,
                                            "stability_ticks_below_zero": below,
-                                           "min_stability_margin_mm": margin, "heading_deg": heading}}
-    s = course_matrix.summarise([rec(126, 0, 0, 5.0, 1.0), rec(40, 0, 12, -80.0, -30.0),
-                                 rec(125, 1, 3, -2.0, 2.0), {"status": "error"}])
+                                           "min_stability_margin_mm": margin, "heading_deg": heading,
+                                           "map_rmse_mm": map_mm}}
+    s = course_matrix.summarise([rec(126, 0, 0, 5.0, 1.0, 2.0), rec(40, 0, 12, -80.0, -30.0, None),
+                                 rec(125, 1, 3, -2.0, 2.0, 3.0), {"status": "error"}])
+    # the map's mean over the runs that walked a cell (a run that mapped nothing has none)
     assert s == {"runs": 3, "climbed": 2, "fell": 1, "margin_below_zero": 2, "ticks_below_zero": 15,
-                 "worst_margin_mm": -80.0, "worst_abs_heading_deg": 30.0}
+                 "worst_margin_mm": -80.0, "worst_abs_heading_deg": 30.0, "mean_map_rmse_mm": 2.5}

@@ -11,22 +11,27 @@ the firmware is therefore judged over a matrix of runs. Each start moves the rob
 the walk (+Y) before it sets off, which moves every foothold relative to the step and the
 ramp; each seed changes the sensor noise and the switch bounce.
 
-Every run is the in-process twin (or, with --engine cluster, the eight processes of
-`mrowa run`), which gives the eight-process run's digest bit for bit
+Every run is the in-process twin with the host link (or, with --engine cluster, the eight
+processes of `mrowa run`), which gives the eight-process run's digest bit for bit
 (tests/test_cluster.py), so a row is reproduced by `mrowa run` on a scenario holding the
 same `[start] y_mm` and `--seed` (and the `[cluster]` coupling the matrix ran in: windowed
 at the default window unless --coupling / --window-ms say otherwise). The runs go through the experiments' sweep runner
 (tools/experiments/sweep.py): parallel worker processes, and with --out a JSON-lines file
-that a re-run resumes from.
+that a re-run resumes from. A row has the host's terrain map RMSE (`map_rmse_mm`), and the
+summary its mean over the runs: where one foot lands on the step's edge moves a run's map
+by a millimetre, so the map, like the margin, is judged over the matrix.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 from mrowa.commands.common import format_table, non_negative_int, positive_int, positive_number
 from mrowa.commands.experiment import parse_floats, parse_ints
@@ -40,14 +45,14 @@ MAX_START_MM = 200.0             # the course's flat start is 600 mm long
 # what a row keeps of a run's summary (docs/cluster.md lists them all)
 ROW_FIELDS = ("sim_s", "distance_m", "heading_deg", "body_rise_mm", "falls",
               "min_stability_margin_mm", "stability_ticks", "stability_ticks_below_zero",
-              "problems", "digest")
+              "map_rmse_mm", "problems", "digest")
 
 
 def course_point(params: dict) -> dict:
     """One run: the default scenario with the start moved by `start_mm` along +Y, in the
     coupling the point names (the default's without)."""
-    from mrowa.cluster import inprocess
     from mrowa.cluster.options import RunOptions
+    from mrowa.host import twin
     cluster = ""
     if "coupling" in params:
         cluster += f"coupling = \"{params['coupling']}\"\n"
@@ -58,9 +63,10 @@ def course_point(params: dict) -> dict:
         path.write_text(f"[start]\ny_mm = {float(params['start_mm'])!r}\n"
                         + (f"[cluster]\n{cluster}" if cluster else ""))
         engine = params.get("engine", "twin")
-        if engine == "twin":
-            r = inprocess.run(RunOptions(scenario_path=str(path), seed=params["seed"],
+        if engine == "twin":               # with the host, as `mrowa run` has it: the map
+            hosted = twin.run(RunOptions(scenario_path=str(path), seed=params["seed"],
                                          duration_s=params.get("duration_s")))
+            r = {**hosted.result, **hosted.summary}
         elif engine == "cluster":          # the eight processes of `mrowa run`
             from mrowa.tools.experiments.cluster_experiment import subprocess_runner
             argv = [sys.executable, "-m", "mrowa", "run", str(path), "--seed", str(params["seed"]),
@@ -70,7 +76,10 @@ def course_point(params: dict) -> dict:
             r = subprocess_runner(argv)
         else:
             raise InputError(f"engine {engine!r}: one of twin, cluster")
-    return {**{k: r[k] for k in ROW_FIELDS}, "engine": engine}
+    row = {**{k: r[k] for k in ROW_FIELDS}, "engine": engine}
+    m = row["map_rmse_mm"]
+    row["map_rmse_mm"] = m if m is not None and math.isfinite(m) else None   # no cell walked
+    return row
 
 
 def parse_starts(text: str, arg: str = "--start-mm") -> list[float]:
@@ -80,6 +89,7 @@ def parse_starts(text: str, arg: str = "--start-mm") -> list[float]:
 def summarise(records: list[dict]) -> dict:
     rows = [r["result"] for r in records if r.get("status") == "ok"]
     margins = [r["min_stability_margin_mm"] for r in rows if r["min_stability_margin_mm"] is not None]
+    maps = [r["map_rmse_mm"] for r in rows if r.get("map_rmse_mm") is not None]
     return {
         "runs": len(rows),
         "climbed": sum(r["body_rise_mm"] > CLIMBED_MM for r in rows),
@@ -88,6 +98,9 @@ def summarise(records: list[dict]) -> dict:
         "ticks_below_zero": sum(r["stability_ticks_below_zero"] for r in rows),
         "worst_margin_mm": min(margins) if margins else None,
         "worst_abs_heading_deg": max((abs(r["heading_deg"]) for r in rows), default=None),
+        # the course is chaotic: a foot on the step's edge or not moves a run's map by a
+        # millimetre, so the map is judged as the matrix's mean
+        "mean_map_rmse_mm": float(np.mean(maps)) if maps else None,
     }
 
 
@@ -153,16 +166,19 @@ def main(argv: list[str] | None = None) -> int:
             rows.append([f"{rec['params']['start_mm']:+g}", rec["params"]["seed"], f"{r['sim_s']:.1f}",
                          f"{r['distance_m']:.3f}", f"{r['body_rise_mm']:.1f}", f"{r['heading_deg']:+.1f}",
                          r["falls"], "—" if m is None else f"{m:.1f}",
-                         f"{r['stability_ticks_below_zero']}/{r['stability_ticks']}", r["digest"][:8]])
+                         f"{r['stability_ticks_below_zero']}/{r['stability_ticks']}",
+                         "—" if r.get("map_rmse_mm") is None else f"{r['map_rmse_mm']:.2f}", r["digest"][:8]])
         print(format_table(["start mm", "seed", "sim s", "walked m", "rise mm", "heading °", "falls",
-                            "min margin mm", "ticks < 0", "digest"], rows))
+                            "min margin mm", "ticks < 0", "map mm", "digest"], rows))
         s = summary
         print(f"{s['runs']} runs: {s['climbed']} got up the ramp (rise > {CLIMBED_MM:.0f} mm), "
               f"{s['fell']} fell, {s['margin_below_zero']} had the margin below zero "
               f"({s['ticks_below_zero']} ticks in all)"
               + (f" (worst {s['worst_margin_mm']:.1f} mm)" if s["worst_margin_mm"] is not None else "")
               + (f"; largest heading drift {s['worst_abs_heading_deg']:.1f}°"
-                 if s["worst_abs_heading_deg"] is not None else ""))
+                 if s["worst_abs_heading_deg"] is not None else "")
+              + (f"; map RMSE {s['mean_map_rmse_mm']:.2f} mm on average"
+                 if s["mean_map_rmse_mm"] is not None else ""))
         for rec in rep.failed:
             print(f"FAILED {rec['params']}: {rec['error']}", file=sys.stderr)
     return 1 if rep.failed else 0

@@ -363,15 +363,15 @@ def course_matrix_table(out: dict[str, str]) -> str:
         else:
             how = f"**stalled** at {r['distance_m']:.2f} m"
         return (f"{how}; {r['stability_ticks_below_zero']}, {_num(r['min_stability_margin_mm'], '+.1f', ' mm')}, "
-                f"{_num(r['heading_deg'], '+.1f', '°')}")
+                f"{_num(r['heading_deg'], '+.1f', '°')}, {_num(r.get('map_rmse_mm'), '.2f', ' mm')}")
 
     def summary(m: dict) -> str:
         s = m["summary"]
         fell = "none falls" if not s["fell"] else f"{s['fell']} fell"
         return (f"**{s['climbed']} of {s['runs']} up**, {fell}; {s['margin_below_zero']} runs with ticks < 0, "
                 f"{s['ticks_below_zero']} ticks in all, the least {_num(s['worst_margin_mm'], '.1f', ' mm')}; "
-                f"heading to {s['worst_abs_heading_deg']:.1f}°")
-    lines = [f"| start, seed | tight: up? ticks < 0, least margin, heading | windowed, {_default_window_ms()} ms |",
+                f"heading to {s['worst_abs_heading_deg']:.1f}°; map {_num(s.get('mean_map_rmse_mm'), '.2f', ' mm')} on average")
+    lines = [f"| start, seed | tight: up? ticks < 0, least margin, heading, map | windowed, {_default_window_ms()} ms |",
              "|---|---|---|"]
     for key in sorted(by["tight"], key=lambda k: (k[0], k[1])):
         start, seed = key
@@ -509,7 +509,7 @@ MEASUREMENTS: dict[str, Measurement] = {
     "coverage-2": Measurement(("mrowa.tools.coverage_study", "--seeds", "51-100", "--jobs", "1", "--json"),
                               results=True, cpu_min=25),
     "course-tight": Measurement(("mrowa.tools.course_matrix", "--start-mm=-20,-10,0,10,20", "--seeds", "1,2",
-                                 "--coupling", "tight", "--jobs", "1", "--json"), results=True, cpu_min=30),
+                                 "--coupling", "tight", "--jobs", "1", "--json"), results=True, cpu_min=32),
     "course-windowed": Measurement(("mrowa.tools.course_matrix", "--start-mm=-20,-10,0,10,20", "--seeds", "1,2",
                                     "--coupling", "windowed", "--window-ms", "10", "--jobs", "1", "--json"),
                                    results=True, cpu_min=25),
