@@ -78,12 +78,11 @@ def _fine_windows(loop, fine_ns: int):
         state["fine" if fine else "coarse"] += 1
         return orig()
     loop.window_step = window_step
-    orig_exchange = loop._exchange
 
     def exchange(t0, t1):         # the master still runs a whole W ahead
         loop._run_master(min(t1 + coarse - loop.quantum, loop.end_ns), lambda: loop._send_legs(t0, t1))
         loop._recv_legs(t0, t1)
-    loop._exchange = exchange if fine_ns else orig_exchange
+    loop._exchange = exchange
     return state
 
 
