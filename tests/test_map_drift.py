@@ -25,7 +25,8 @@ def test_the_measured_run_is_the_plain_run_and_its_frames_match_the_world(capsys
     assert rows[0]["frame_dz_mm"] is None                        # tight: no prediction
     for r in rows:
         assert r["touchdowns"] > 0 and len(r["mapped_by_sixth_mm"]) == 6
-        assert 8.5 < r["sink_mm"] < 9.0                          # the sphere rests on the floor
+        assert 0.0 < r["sink_mm"] < 0.5                          # the sphere rests on the floor
+        assert all(abs(v) < 2.0 for v in r["mapped_by_sixth_mm"])  # mapped near the truth
 
 
 def test_the_prototype_splits_windows_and_bad_windows_exit_2(capsys):

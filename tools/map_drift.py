@@ -7,15 +7,17 @@ the odometry's provisional anchors, and the joints the legs report against the w
 Each window (1: tight coupling, the reference) is one hosted in-process twin run of a
 coupling study walk (tools/coupling_study.py). Per run:
 
-- `map_rmse_mm`, and the mean mapped height (less the foot's radius: 0 on the flat
-  floor) of each sixth of the walk's touchdowns, in order: a drift shows as a trend;
+- `map_rmse_mm`, and the mean error of the mapped heights (the host's, less the terrain's
+  true height there) over each sixth of the walk's touchdowns, in order: a drift shows as
+  a trend;
 - `provisional`: how often the odometry anchored a landing foot provisionally, because
   the other tripod's feet were floating (firmware/master/odometry.py, H6.1);
 - `frame_dz_mm`: the foot height (leg frame) that a leg's joints give at the tick it
   takes each frame, less what the world's joints give then (windowed runs: what the
   leg's own prediction reports);
 - `slide_mm`, `sink_mm`: the feet's slide over the ground while in contact, in all, and
-  the sphere's mean height above the floor while in contact (the walk itself).
+  how deep the sphere sinks into the ground while in contact, on average (the walk
+  itself).
 
 `--fine-ms F` (windowed runs only) is a prototype of a coupling rule, not part of the
 emulator: a window on the W grid is split into windows of F ms when, at its start, a
@@ -100,11 +102,14 @@ def measure(walk: str, seed: int, window_ms: int, fine_ms: float = 0.0,
 
     heights, frames, world_q, feet = [], [], {}, []
     provisional = [0]
+    ground = {}                    # the run's terrain, for the truth under a foot
     procs: dict[int, object] = {}
 
     def add(orig):
         def f(self, foot_mm, pose_ok=True):
-            heights.append(float(foot_mm[2]) - self.foot_radius_mm)
+            x, y = self.to_world(foot_mm[0], foot_mm[1])
+            truth = float(ground["terrain"].height_mm(np.array([x]), np.array([y]))[0])
+            heights.append(float(foot_mm[2]) - self.foot_radius_mm - truth)
             return orig(self, foot_mm, pose_ok)
         return f
 
@@ -136,7 +141,9 @@ def measure(walk: str, seed: int, window_ms: int, fine_ms: float = 0.0,
             out = orig(self, torque)
             t_us = round(self.data.time * 1e6)
             world_q[t_us] = self._q.copy()
-            feet.append(((self.data.site_xpos[self._foot_sites] * 1e3).copy(), self._contact.copy()))
+            p = self.data.site_xpos[self._foot_sites] * 1e3
+            clearance = p[:, 2] - self.params.foot_radius_mm - self.terrain.height_mm(p[:, 0], p[:, 1])
+            feet.append((np.column_stack([p[:, :2], clearance]), self._contact.copy()))
             return out
         return f
 
@@ -151,6 +158,7 @@ def measure(walk: str, seed: int, window_ms: int, fine_ms: float = 0.0,
         path = Path(d) / f"{walk}.toml"
         path.write_text(text)
         opts = RunOptions(scenario_path=str(path), seed=seed, duration_s=duration_s)
+        ground["terrain"] = opts.scenario().terrain
         loop, finish = twin.loop(opts)
         fine = _fine_windows(loop, int(fine_ms * 1e6)) if fine_ms and coupling == "windowed" else None
         hosted = finish(loop.run())
@@ -167,7 +175,7 @@ def measure(walk: str, seed: int, window_ms: int, fine_ms: float = 0.0,
            "mapped_by_sixth_mm": sixths, "provisional": provisional[0],
            "frame_dz_mm": {"mean": float(np.mean(dz)), "sd": float(np.std(dz))} if dz else None,
            "slide_mm": float((np.hypot(d[..., 0], d[..., 1]) * both).sum()),
-           "sink_mm": float(pos[1:, :, 2][both].mean()) if both.any() else None}
+           "sink_mm": float(-pos[1:, :, 2][both].mean()) if both.any() else None}
     if fine is not None:
         row["fine_ms"] = fine_ms
         row["fine_share"] = fine["fine"] * fine_ms / (fine["fine"] * fine_ms + fine["coarse"] * window_ms)
@@ -198,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps(r))
         return 0
     print(format_table(
-        ["window", "map RMSE mm", "mapped height by sixth of the touchdowns, mm", "provisional",
+        ["window", "map RMSE mm", "mapped height error by sixth of the touchdowns, mm", "provisional",
          "frame dz mm (mean, sd)", "slide mm", "sink mm", "fine share"],
         [["tight" if r["window_ms"] == 1 else f"{r['window_ms']} ms",
           f"{r['map_rmse_mm']:.3f}", " ".join(f"{v:+.2f}" for v in r["mapped_by_sixth_mm"]),
