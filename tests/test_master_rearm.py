@@ -44,18 +44,21 @@ def test_a_tripped_leg_gets_torque_enable_then_clear_faults_then_targets_again(u
     assert unit.state != MasterState.HALTED
 
 
+def rearm_sequence(unit, leg: int, t_ns: int) -> None:
+    """The leg's answers read OVERCURRENT: TORQUE_ENABLE, CLEAR_FAULTS, then a target."""
+    assert isinstance(unit._rearm(leg, t_ns), C.TorqueEnable)
+    assert isinstance(unit._rearm(leg, t_ns + TICK), C.ClearFaults)
+    assert unit._rearm(leg, t_ns + 2 * TICK) is None
+
+
 def test_a_lost_clear_faults_is_sent_again_as_the_same_trip(unit):
     tripped = F.TORQUE_ENABLED | F.OVERCURRENT
     unit.last_status[2] = status(tripped)
-    assert isinstance(unit._rearm(2, 10 * S), C.TorqueEnable)
-    assert isinstance(unit._rearm(2, 10 * S + TICK), C.ClearFaults)
-    assert unit._rearm(2, 10 * S + 2 * TICK) is None
+    rearm_sequence(unit, 2, 10 * S)
     # the CLEAR_FAULTS frame was lost: the answer read is to the next foot target, the
     # latch still set. Re-armed again, the same trip: not a second one toward the halt
     unit.last_status[2] = status(tripped, C.Cmd.FOOT_TARGET)
-    assert isinstance(unit._rearm(2, 10 * S + 3 * TICK), C.TorqueEnable)
-    assert isinstance(unit._rearm(2, 10 * S + 4 * TICK), C.ClearFaults)
-    assert unit._rearm(2, 10 * S + 5 * TICK) is None
+    rearm_sequence(unit, 2, 10 * S + 3 * TICK)
     unit.last_status[2] = status(F.TORQUE_ENABLED, C.Cmd.CLEAR_FAULTS)
     assert unit._rearm(2, 10 * S + 6 * TICK) is None
     assert unit.rearms[2] == [10 * S]
@@ -64,9 +67,7 @@ def test_a_lost_clear_faults_is_sent_again_as_the_same_trip(unit):
 def test_a_joint_tripping_again_once_its_clear_faults_is_answered_is_a_second_trip(unit):
     tripped = F.TORQUE_ENABLED | F.OVERCURRENT
     unit.last_status[2] = status(tripped)
-    assert isinstance(unit._rearm(2, 10 * S), C.TorqueEnable)
-    assert isinstance(unit._rearm(2, 10 * S + TICK), C.ClearFaults)
-    assert unit._rearm(2, 10 * S + 2 * TICK) is None
+    rearm_sequence(unit, 2, 10 * S)
     unit.last_status[2] = status(tripped, C.Cmd.CLEAR_FAULTS)    # answered, and latched again
     assert isinstance(unit._rearm(2, 10 * S + 3 * TICK), C.TorqueEnable)
     assert unit.rearms[2] == [10 * S, 10 * S + 3 * TICK]
