@@ -45,10 +45,11 @@ class GaitConfig:
 COUPLINGS = ("windowed", "tight")
 LOAD_RULES = ("hold", "mean", "extrapolate")
 CONTACT_RULES = ("predict", "hold")
-# the longest window the master allows (half its 20 ms gait tick): on the flat walk, the
-# turn and the default course as close to the tight reference as 2 and 5 ms, and the
-# fastest (docs/cluster.md, python -m mrowa.tools.coupling_study)
-DEFAULT_WINDOW_NS = 10_000_000
+# the longest window that maps the floor as the tight reference does: at 10 ms (the
+# longest the master allows, half its 20 ms gait tick) the odometry's height drifts low,
+# a foot's brief float unseen in a window; 5 ms holds the map on the walks and the
+# course matrix, at 13 % of the cluster's speed (docs/cluster.md, "Windowed coupling")
+DEFAULT_WINDOW_NS = 5_000_000
 # [gait] bounds (docs/cluster.md, "Scenario files"): a stage lasts at most a minute, a
 # step's offsets are at most the master's longest step (max_step_mm's bound), a foot is
 # lifted at most this high, and then only if every leg reaches its lifted neutral foot

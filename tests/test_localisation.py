@@ -129,9 +129,11 @@ def test_a_pose_command_poses_the_body_with_the_signs_it_names(tmp_path):
     roll, pitch, _ = last.body_rpy_rad
     z = float(last.body_position_mm[2]) - float(first.body_position_mm[2])
     # within the gears' friction band, where a joint comes to rest depends on how it got
-    # there: measured roll 5.96° tight, 6.22° windowed (5 ms)
-    assert math.degrees(roll) == pytest.approx(6.0, abs=0.3)
-    assert math.degrees(pitch) == pytest.approx(4.0, abs=0.3)
+    # there: the joints rest up to 4 counts (0.35°) off their seeks in either coupling,
+    # which tilts the body by as much; measured roll, pitch 6.01°, 4.09° tight, 6.01°,
+    # 4.33° windowed at 5 ms, 6.18°, 4.13° at 10 ms
+    assert math.degrees(roll) == pytest.approx(6.0, abs=0.4)
+    assert math.degrees(pitch) == pytest.approx(4.0, abs=0.4)
     assert z == pytest.approx(15.0, abs=1.0)
 
 
