@@ -71,13 +71,13 @@ def test_an_unwritable_results_file_exits_2_naming_out(tmp_path):
 
 
 def test_summary_counts_what_the_rows_show():
-    def rec(rise, falls, below, margin, heading, map_mm):
+    def rec(rise, falls, below, margin, heading, map_mm, dips=0):
         return {"status": "ok", "result": {"body_rise_mm": rise, "falls": falls,
-                                           "stability_ticks_below_zero": below,
+                                           "stability_ticks_below_zero": below, "stability_dips": dips,
                                            "min_stability_margin_mm": margin, "heading_deg": heading,
                                            "map_rmse_mm": map_mm}}
-    s = course_matrix.summarise([rec(126, 0, 0, 5.0, 1.0, 2.0), rec(40, 0, 12, -80.0, -30.0, None),
-                                 rec(125, 1, 3, -2.0, 2.0, 3.0), {"status": "error"}])
+    s = course_matrix.summarise([rec(126, 0, 0, 5.0, 1.0, 2.0), rec(40, 0, 12, -80.0, -30.0, None, 2),
+                                 rec(125, 1, 3, -2.0, 2.0, 3.0, 3), {"status": "error"}])
     # the map's mean over the runs that walked a cell (a run that mapped nothing has none)
-    assert s == {"runs": 3, "climbed": 2, "fell": 1, "margin_below_zero": 2, "ticks_below_zero": 15,
+    assert s == {"runs": 3, "climbed": 2, "fell": 1, "margin_below_zero": 2, "ticks_below_zero": 15, "dips": 5,
                  "worst_margin_mm": -80.0, "worst_abs_heading_deg": 30.0, "mean_map_rmse_mm": 2.5}

@@ -144,7 +144,7 @@ def test_a_measurement_that_fails_names_its_command(tmp_path, monkeypatch):
 def _run(**k):
     base = {"sim_s": 180.0, "distance_m": 2.369, "heading_deg": 0.22, "falls": 0, "body_rise_mm": 125.8,
             "min_stability_margin_mm": -6.0, "stability_ticks": 9001, "stability_ticks_below_zero": 119,
-            "map_rmse_mm": 1.79, "problems": [], "digest": "7688c4f0aabbccdd"}
+            "stability_dips": 7, "map_rmse_mm": 1.79, "problems": [], "digest": "7688c4f0aabbccdd"}
     return {**base, **k}
 
 
@@ -152,11 +152,11 @@ def test_the_course_matrix_table_says_up_stalled_and_fell_with_the_docs_minus():
     tight = {"runs": [_run(start_mm=-10.0, seed=1), _run(start_mm=0.0, seed=1, body_rise_mm=20.0, distance_m=1.35),
                       _run(start_mm=10.0, seed=2, falls=1, distance_m=0.61, body_rise_mm=0.0)],
              "summary": {"runs": 3, "climbed": 1, "fell": 1, "margin_below_zero": 3, "ticks_below_zero": 357,
-                         "worst_margin_mm": -6.0, "worst_abs_heading_deg": 0.22, "mean_map_rmse_mm": 1.79}}
+                         "dips": 21, "worst_margin_mm": -6.0, "worst_abs_heading_deg": 0.22, "mean_map_rmse_mm": 1.79}}
     windowed = {"runs": tight["runs"][:1], "summary": {**tight["summary"], "runs": 1, "fell": 0}}
     table = figures.course_matrix_table({"course-tight": json.dumps(tight), "course-windowed": json.dumps(windowed)})
     lines = table.splitlines()
-    assert lines[2] == "| \u221210 mm, 1 | up; 119, \u22126.0 mm, +0.2°, 1.79 mm | up; 119, \u22126.0 mm, +0.2°, 1.79 mm |"
+    assert lines[2] == "| \u221210 mm, 1 | up; 7 (119), \u22126.0 mm, +0.2°, 1.79 mm | up; 7 (119), \u22126.0 mm, +0.2°, 1.79 mm |"
     assert lines[3].startswith("| 0, 1 (the default) | **stalled** at 1.35 m;") and lines[3].endswith("| — |")
     assert "**fell** (0.61 m)" in lines[4]
     assert lines[5].startswith("| **all** | **1 of 3 up**, 1 fell;") and "none falls" in lines[5]

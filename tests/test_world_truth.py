@@ -90,3 +90,21 @@ def test_pitch_up_is_the_nose_up():
     r = rot_x(0.1)[:3, :3]
     assert (r @ [0, 1, 0])[2] > 0
     assert body_rpy_rad(r)[1] == pytest.approx(0.1)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-200.0, 200.0, allow_nan=False), max_size=60))
+def test_the_summary_books_a_dip_per_run_of_ticks_below_zero(margins):
+    """stability_dips: a landing's rock below zero is one dip however many gait ticks it
+    lasts; stability_ticks_below_zero counts the ticks."""
+    from itertools import groupby
+
+    from mrowa.cluster.worldloop import Stats
+    stats = Stats()
+    for m in margins:
+        stats.book_margin(m)
+    runs = [below for below, _ in groupby(m < 0.0 for m in margins)]
+    assert stats.margin_dips == sum(runs)
+    assert stats.margin_ticks_below_zero == sum(m < 0.0 for m in margins)
+    assert stats.margin_ticks == len(margins)
+    assert stats.min_margin_mm == min(margins, default=math.inf)

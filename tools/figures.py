@@ -362,16 +362,17 @@ def course_matrix_table(out: dict[str, str]) -> str:
             how = "up"
         else:
             how = f"**stalled** at {r['distance_m']:.2f} m"
-        return (f"{how}; {r['stability_ticks_below_zero']}, {_num(r['min_stability_margin_mm'], '+.1f', ' mm')}, "
+        return (f"{how}; {r['stability_dips']} ({r['stability_ticks_below_zero']}), "
+                f"{_num(r['min_stability_margin_mm'], '+.1f', ' mm')}, "
                 f"{_num(r['heading_deg'], '+.1f', '°')}, {_num(r.get('map_rmse_mm'), '.2f', ' mm')}")
 
     def summary(m: dict) -> str:
         s = m["summary"]
         fell = "none falls" if not s["fell"] else f"{s['fell']} fell"
         return (f"**{s['climbed']} of {s['runs']} up**, {fell}; {s['margin_below_zero']} runs with ticks < 0, "
-                f"{s['ticks_below_zero']} ticks in all, the least {_num(s['worst_margin_mm'], '.1f', ' mm')}; "
+                f"{s['dips']} dips of {s['ticks_below_zero']} ticks in all, the least {_num(s['worst_margin_mm'], '.1f', ' mm')}; "
                 f"heading to {s['worst_abs_heading_deg']:.1f}°; map {_num(s.get('mean_map_rmse_mm'), '.2f', ' mm')} on average")
-    lines = [f"| start, seed | tight: up? ticks < 0, least margin, heading, map | windowed, {_default_window_ms()} ms |",
+    lines = [f"| start, seed | tight: up? dips (ticks < 0), least margin, heading, map | windowed, {_default_window_ms()} ms |",
              "|---|---|---|"]
     for key in sorted(by["tight"], key=lambda k: (k[0], k[1])):
         start, seed = key

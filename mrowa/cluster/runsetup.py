@@ -180,6 +180,7 @@ class RunSetup:
             "min_stability_margin_mm": stats.min_margin_mm if math.isfinite(stats.min_margin_mm) else None,
             "stability_ticks": stats.margin_ticks,
             "stability_ticks_below_zero": stats.margin_ticks_below_zero,
+            "stability_dips": stats.margin_dips,
             "body_rise_mm": (float(last.body_position_mm[2] - stats.samples[0][1].body_position_mm[2])
                              if stats.samples else 0.0),
             "ledger": ledger_json,

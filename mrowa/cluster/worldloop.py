@@ -136,6 +136,8 @@ class Stats:
     min_margin_mm: float = math.inf
     margin_ticks: int = 0                # gait ticks sampled ...
     margin_ticks_below_zero: int = 0     # ... and those with the margin below zero
+    margin_dips: int = 0                 # runs of consecutive ticks below zero
+    margin_below: bool = False           # the last tick's margin was below zero
     falls: int = 0
     fallen: bool = False
     fall_ns: int | None = None           # the first fall, and how (mrowa/cluster/outcome.py)
@@ -149,6 +151,16 @@ class Stats:
     attitude_est: list = field(default_factory=list)  # (t, roll, pitch, yaw) the master's
     tilt_max_deg: float = 0.0
     tilt_ramp_max_deg: float | None = None
+
+    def book_margin(self, margin_mm: float) -> None:
+        """One gait tick's static stability margin: the least, the ticks below zero, and
+        the dips (a dip is a run of consecutive ticks below zero, however long)."""
+        self.min_margin_mm = min(self.min_margin_mm, margin_mm)
+        self.margin_ticks += 1
+        below = margin_mm < 0.0
+        self.margin_ticks_below_zero += below
+        self.margin_dips += below and not self.margin_below
+        self.margin_below = below
 
 
 class LoadRule:
@@ -631,9 +643,7 @@ class WorldLoop:
         stats.truth_rpy[t_ns] = (float(gt.body_rpy_rad[0]), float(gt.body_rpy_rad[1]), stats.yaw_unwrapped)
         if len(stats.truth_rpy) > 8:
             del stats.truth_rpy[min(stats.truth_rpy)]
-        stats.min_margin_mm = min(stats.min_margin_mm, gt.stability_margin_mm)
-        stats.margin_ticks += 1
-        stats.margin_ticks_below_zero += gt.stability_margin_mm < 0.0
+        stats.book_margin(gt.stability_margin_mm)
         tilt = max(abs(math.degrees(gt.body_rpy_rad[0])), abs(math.degrees(gt.body_rpy_rad[1])))
         stats.tilt_max_deg = max(stats.tilt_max_deg, tilt)
         if setup.scenario.terrain.over_ramp(*gt.body_position_mm[:2]):
