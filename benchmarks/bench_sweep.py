@@ -35,24 +35,30 @@ def _timed(engine: str, jobs: int = 1, scheduler: str | None = None) -> float:
     return dt
 
 
-def run():
+def _timed_dask(engine: str) -> float:
+    """The sweep through a local Dask cluster of 2 workers, started for it alone: its
+    scheduler runs in this process, and left running it slowed the inline (1 worker)
+    sweeps by 7 % here, which a user's `--jobs 1` never has. Its start-up is not timed;
+    its workers start cold, as a pool's do."""
     import dask
     import distributed
-    walls: dict[str, list[float]] = {"twin, 1 worker": [], "twin, 2 workers": [],
-                                     "twin, Dask 2 workers": [], "cluster, 1 worker": []}
     with tempfile.TemporaryDirectory(prefix="mrowa-bench-dask-") as scratch, \
             dask.config.set({"temporary-directory": scratch}), \
             distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
                                      host="127.0.0.1", scheduler_port=0,
                                      dashboard_address=None) as cluster:
-        ke.cluster_point(_points("twin")[0])                  # warm this process's imports
-        _timed("twin", 2)                                     # and the pool's
-        _timed("twin", scheduler=cluster.scheduler_address)   # and the Dask workers'
-        for _ in range(ROUNDS):
-            walls["twin, 1 worker"].append(_timed("twin", 1))
-            walls["twin, 2 workers"].append(_timed("twin", 2))
-            walls["twin, Dask 2 workers"].append(_timed("twin", scheduler=cluster.scheduler_address))
-            walls["cluster, 1 worker"].append(_timed("cluster", 1))
+        return _timed(engine, scheduler=cluster.scheduler_address)
+
+
+def run():
+    walls: dict[str, list[float]] = {"twin, 1 worker": [], "twin, 2 workers": [],
+                                     "twin, Dask 2 workers": [], "cluster, 1 worker": []}
+    ke.cluster_point(_points("twin")[0])                  # warm this process's imports
+    for _ in range(ROUNDS):
+        walls["twin, 1 worker"].append(_timed("twin", 1))
+        walls["twin, 2 workers"].append(_timed("twin", 2))
+        walls["twin, Dask 2 workers"].append(_timed_dask("twin"))
+        walls["cluster, 1 worker"].append(_timed("cluster", 1))
     med = {k: statistics.median(v) for k, v in walls.items()}
     rows = [(f"{POINTS} points of {DURATION_S:g} s, {k}", v, "s", f"median of {ROUNDS}")
             for k, v in med.items()]
