@@ -512,7 +512,8 @@ MEASUREMENTS: dict[str, Measurement] = {
     "course-tight": Measurement(("mrowa.tools.course_matrix", "--start-mm=-20,-10,0,10,20", "--seeds", "1,2",
                                  "--coupling", "tight", "--jobs", "1", "--json"), results=True, cpu_min=32),
     "course-windowed": Measurement(("mrowa.tools.course_matrix", "--start-mm=-20,-10,0,10,20", "--seeds", "1,2",
-                                    "--coupling", "windowed", "--window-ms", "10", "--jobs", "1", "--json"),
+                                    "--coupling", "windowed", "--window-ms", str(_default_window_ms()),
+                                    "--jobs", "1", "--json"),
                                    results=True, cpu_min=25),
 }
 
