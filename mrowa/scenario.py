@@ -45,10 +45,10 @@ class GaitConfig:
 COUPLINGS = ("windowed", "tight")
 LOAD_RULES = ("hold", "mean", "extrapolate")
 CONTACT_RULES = ("predict", "hold")
-# the longest window that maps the floor as the tight reference does: at 10 ms (the
-# longest the master allows, half its 20 ms gait tick) the odometry's height drifts low,
-# a foot's brief float unseen in a window; 5 ms holds the map on the walks and the
-# course matrix, at 13 % of the cluster's speed (docs/cluster.md, "Windowed coupling")
+# the window the accuracy study chose (of 2, 5 and 10 ms): at 10 ms, the longest the
+# master allows (half its 20 ms gait tick), the odometry's height drifts low, a foot's
+# brief float unseen in a window; 5 ms holds the map on the walks and the course matrix,
+# at 13 % of the cluster's speed (docs/cluster.md, "Windowed coupling")
 DEFAULT_WINDOW_NS = 5_000_000
 # [gait] bounds (docs/cluster.md, "Scenario files"): a stage lasts at most a minute, a
 # step's offsets are at most the master's longest step (max_step_mm's bound), a foot is

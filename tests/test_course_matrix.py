@@ -81,3 +81,7 @@ def test_summary_counts_what_the_rows_show():
     # the map's mean over the runs that walked a cell (a run that mapped nothing has none)
     assert s == {"runs": 3, "climbed": 2, "fell": 1, "margin_below_zero": 2, "ticks_below_zero": 15, "dips": 5,
                  "worst_margin_mm": -80.0, "worst_abs_heading_deg": 30.0, "mean_map_rmse_mm": 2.5}
+    # a row kept from a results file written before runs counted their dips: not a count of 0
+    old = rec(126, 0, 0, 5.0, 1.0, 2.0)
+    del old["result"]["stability_dips"]
+    assert course_matrix.summarise([old, rec(40, 0, 12, -80.0, -30.0, None, 2)])["dips"] is None

@@ -98,7 +98,9 @@ def summarise(records: list[dict]) -> dict:
         "ticks_below_zero": sum(r["stability_ticks_below_zero"] for r in rows),
         # a dip: a run of consecutive ticks below zero (a landing's rock is one, however
         # many ticks it lasts)
-        "dips": sum(r["stability_dips"] for r in rows),
+        # (None if a row kept from an older results file has no count)
+        "dips": None if any(r.get("stability_dips") is None for r in rows)
+        else sum(r["stability_dips"] for r in rows),
         "worst_margin_mm": min(margins) if margins else None,
         "worst_abs_heading_deg": max((abs(r["heading_deg"]) for r in rows), default=None),
         # the course is chaotic: a foot on the step's edge or not moves a run's map by a
@@ -169,14 +171,15 @@ def main(argv: list[str] | None = None) -> int:
             rows.append([f"{rec['params']['start_mm']:+g}", rec["params"]["seed"], f"{r['sim_s']:.1f}",
                          f"{r['distance_m']:.3f}", f"{r['body_rise_mm']:.1f}", f"{r['heading_deg']:+.1f}",
                          r["falls"], "—" if m is None else f"{m:.1f}",
-                         f"{r['stability_ticks_below_zero']}/{r['stability_ticks']}", r["stability_dips"],
+                         f"{r['stability_ticks_below_zero']}/{r['stability_ticks']}", r.get("stability_dips", "—"),
                          "—" if r.get("map_rmse_mm") is None else f"{r['map_rmse_mm']:.2f}", r["digest"][:8]])
         print(format_table(["start mm", "seed", "sim s", "walked m", "rise mm", "heading °", "falls",
                             "min margin mm", "ticks < 0", "dips", "map mm", "digest"], rows))
         s = summary
         print(f"{s['runs']} runs: {s['climbed']} got up the ramp (rise > {CLIMBED_MM:.0f} mm), "
               f"{s['fell']} fell, {s['margin_below_zero']} had the margin below zero "
-              f"({s['ticks_below_zero']} ticks in all, {s['dips']} dips)"
+              f"({s['ticks_below_zero']} ticks in all"
+              + (f", {s['dips']} dips)" if s["dips"] is not None else ")")
               + (f" (worst {s['worst_margin_mm']:.1f} mm)" if s["worst_margin_mm"] is not None else "")
               + (f"; largest heading drift {s['worst_abs_heading_deg']:.1f}°"
                  if s["worst_abs_heading_deg"] is not None else "")
