@@ -34,7 +34,7 @@ class HostedRun:
 
 
 def run(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
-        progress=lambda t, total: None, interactive: bool = True, truth=None,
+        progress=lambda t, total: None, interactive: bool | None = None, truth=None,
         scripted: bool = True) -> HostedRun:
     """Run the scenario with a host. `session` defaults to the far end's, the scenario's
     [host] table, or an empty session; `host` replaces the scripted host (the dashboard's
@@ -42,13 +42,16 @@ def run(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
     `truth(Truth)` sees the world's truth every 100 ms of virtual time (host/truth.py:
     the dashboard's; reading it leaves the run as it is). `scripted=False`: the
     scenario's own [[commands]] are not run, the robot stands until the host moves it
-    (`mrowa host`: the dashboard steers from the start, docs/host-link.md H9)."""
+    (`mrowa host`: the dashboard steers from the start, docs/host-link.md H9).
+    `interactive`: the master is never done, for more commands may come, and the run
+    lasts its duration; by default as `mrowa run` has it (master_node.host_link): when a
+    session or a host is attached, or the scenario has a [host] table."""
     world, finish = loop(opts, session, host, progress, interactive, truth, scripted)
     return finish(world.run())
 
 
 def loop(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
-         progress=lambda t, total: None, interactive: bool = True, truth=None,
+         progress=lambda t, total: None, interactive: bool | None = None, truth=None,
          scripted: bool = True) -> tuple[WorldLoop, Callable[[dict], HostedRun]]:
     """The hosted run set up and not yet run, as run() takes it: the world's loop (its
     `.stats` keep the samples) and what turns the loop's result into the HostedRun."""
@@ -56,6 +59,8 @@ def loop(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
     if not scripted:
         unit.planner.pending.clear()
     sc = opts.scenario()
+    if interactive is None:
+        interactive = session is not None or host is not None or sc.host is not None
     session = session or getattr(host, "config", None) or sc.host or HostSessionConfig()
     far = host if host is not None else ScriptedHost.for_scenario(session, sc)
     p = sc.initial_pose

@@ -358,6 +358,26 @@ def test_the_in_process_twin_gives_the_same_run_bit_for_bit(short_walk, faulty_w
     assert twin["ledger"] == r["ledger"]
 
 
+def test_the_hosted_twin_ends_where_mrowa_run_ends(tmp_path):
+    """With no host session the master is done when its walk is, and the run ends a
+    second later, as `mrowa run` ends it (master_node.host_link); the in-process cluster
+    above is that run bit for bit, and the twin with the host link is the same run. A
+    session attached may send more: the run lasts its duration."""
+    from mrowa.cluster import inprocess
+    from mrowa.cluster.options import RunOptions
+    from mrowa.host import twin
+    from mrowa.host.session import HostSessionConfig
+    sc = tmp_path / "done.toml"
+    sc.write_text('[scenario]\nname = "done"\nduration_s = 5.0\n'
+                  '[[commands]]\nat_s = 0.1\nwalk_mm = 10.0\n')
+    plain = inprocess.run(RunOptions(scenario_path=str(sc)))
+    hosted = twin.run(RunOptions(scenario_path=str(sc))).result
+    assert plain["sim_s"] < 5.0
+    assert (hosted["sim_s"], hosted["digest"]) == (plain["sim_s"], plain["digest"])
+    session = twin.run(RunOptions(scenario_path=str(sc)), session=HostSessionConfig()).result
+    assert session["sim_s"] == 5.0
+
+
 def test_a_1_ms_window_is_the_tight_run_bit_for_bit(tmp_path):
     """Windowed coupling over one quantum is tight coupling: the legs' own joints start
     every window from the world's state and their first quantum is all there is; the
