@@ -369,13 +369,14 @@ def test_the_hosted_twin_ends_where_mrowa_run_ends(tmp_path):
     from mrowa.host.session import HostSessionConfig
     sc = tmp_path / "done.toml"
     sc.write_text('[scenario]\nname = "done"\nduration_s = 5.0\n'
-                  '[[commands]]\nat_s = 0.1\nwalk_mm = 10.0\n')
+                  '[[commands]]\nat_s = 0.1\npose = { height_mm = 5.0 }\n')
     plain = inprocess.run(RunOptions(scenario_path=str(sc)))
     hosted = twin.run(RunOptions(scenario_path=str(sc))).result
-    assert plain["sim_s"] < 5.0
+    assert plain["sim_s"] < 3.5                  # measured: 3.121 s
     assert (hosted["sim_s"], hosted["digest"]) == (plain["sim_s"], plain["digest"])
-    session = twin.run(RunOptions(scenario_path=str(sc)), session=HostSessionConfig()).result
-    assert session["sim_s"] == 5.0
+    session = twin.run(RunOptions(scenario_path=str(sc), duration_s=3.5),
+                       session=HostSessionConfig()).result
+    assert session["sim_s"] == 3.5
 
 
 def test_a_1_ms_window_is_the_tight_run_bit_for_bit(tmp_path):
