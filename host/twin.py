@@ -15,10 +15,9 @@ from typing import Any, Callable
 
 from mrowa.cluster.inprocess import LocalLink
 from mrowa.cluster.leg_node import LegProcess
-from mrowa.cluster.master_node import MasterNode, build
+from mrowa.cluster.master_node import MasterNode, build, host_link
 from mrowa.cluster.options import RunOptions
 from mrowa.cluster.worldloop import WorldLoop
-from mrowa.firmware.master.host_link import HostLink
 from mrowa.host.mapper import HeightMap
 from mrowa.host.session import HostSessionConfig, ScriptedHost
 from mrowa.host.world_side import WorldHost
@@ -59,14 +58,14 @@ def loop(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
     if not scripted:
         unit.planner.pending.clear()
     sc = opts.scenario()
-    if interactive is None:
-        interactive = session is not None or host is not None or sc.host is not None
+    link, attached = host_link(opts)
+    if interactive is None:          # a session or a host given here is attached too
+        interactive = attached or session is not None or host is not None
     session = session or getattr(host, "config", None) or sc.host or HostSessionConfig()
     far = host if host is not None else ScriptedHost.for_scenario(session, sc)
     p = sc.initial_pose
     world_host = WorldHost(far, session, opts.seed_or, sc.terrain, sc.model.foot_radius_mm,
                            (p.x_mm, p.y_mm, p.yaw_deg))
-    link = HostLink(sc.geometry.legs, sc.model.foot_radius_mm)
     master = MasterNode(unit, link, interactive)
     links = {leg: (LocalLink(lp.on_welcome, lp.on_advance), 0)
              for leg, lp in ((i, LegProcess(i, opts)) for i in range(1, 7))}

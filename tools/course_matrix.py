@@ -97,8 +97,7 @@ def summarise(records: list[dict]) -> dict:
         "margin_below_zero": sum(r["stability_ticks_below_zero"] > 0 for r in rows),
         "ticks_below_zero": sum(r["stability_ticks_below_zero"] for r in rows),
         # a dip: a run of consecutive ticks below zero (a landing's rock is one, however
-        # many ticks it lasts)
-        # (None if a row kept from an older results file has no count)
+        # many ticks it lasts); None if a row kept from an older results file has no count
         "dips": None if any(r.get("stability_dips") is None for r in rows)
         else sum(r["stability_dips"] for r in rows),
         "worst_margin_mm": min(margins) if margins else None,
