@@ -7,7 +7,7 @@ comes from the telemetry's state and motion flags; `mrowa host` starts idle.
 The host's end (host/dashboard/feed.LiveHost) and the master's (HostLink) are wired
 back to back here, gait tick by gait tick, without the simulator."""
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from mrowa.firmware import gait
 from mrowa.firmware.master import walk
@@ -155,6 +155,9 @@ def test_a_pose_command_shows_as_posing():
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.tuples(st.sampled_from(["forward", "back", "left", "right", "stop"]),
                           st.integers(0, 8), st.booleans()), min_size=1, max_size=12))
+# a press lost between two taken within one telemetry's 100 ms: the count alone told the
+# older one lost and this one taken (hypothesis found it; H4's taken mask places it)
+@example([("forward", 0, False)] * 5 + [("forward", 0, True), ("forward", 0, False)])
 def test_every_press_ends_taken_or_lost_as_the_wire_had_it(script):
     """Any presses, any gaps, any lost: each is told taken exactly when its bytes reached
     the master, and the count moved by the presses that reached it, never by PINGs."""

@@ -58,10 +58,33 @@ def test_command_bodies_checked_for_length_type_and_range():
 def test_telemetry_round_trip():
     legs = tuple(M.LegTelemetry(0x07, 3, (100, -200, 300), 1, 2, 3) for _ in range(6))
     t = M.Telemetry(1234, 1, M.F_POSE_OK, 5, 6, 7, 8, 9, (1.25, -2.5, 100.0),
-                    (0.001, -0.002, 3.5), legs)
+                    (0.001, -0.002, 3.5), legs, 0b1011)
     c = HostClient()
     c.feed(HF.encode(M.TELEMETRY, 0, M.pack_telemetry(t)))
     assert c.telemetry == t
+
+
+def test_the_telemetry_tells_which_recent_seqs_were_taken():
+    """H4's taken mask: bit k is the command of seq last_seq - k, so a command lost
+    between two taken ones shows as a clear bit (the count alone cannot place it); a
+    PING's seq is no command's, and its bit stays clear."""
+    from mrowa.firmware import gait
+    from mrowa.firmware.master import walk
+    from mrowa.firmware.master.host_link import HostLink
+    from mrowa.geometry import default
+    legs = default().legs
+    link, host = HostLink(legs), HostClient()
+    planner = walk.WalkPlanner(legs, gait.GaitTiming(), [])
+    frames = [host.send(M.HostCommand(M.WALK, distance_mm=10.0)) for _ in range(3)]
+    frames.append(host.send(M.HostCommand(M.PING)))
+    frames.append(host.send(M.HostCommand(M.STOP)))
+    for k in (0, 2, 3, 4):                       # seq 1 lost on the link
+        link.on_rx(frames[k])
+    link.tick(0, M.MasterState.STANDING, {}, planner)
+    host.feed(link.take_tx())
+    tel = host.telemetry
+    assert (tel.last_seq, tel.commands_ok) == (4, 3)
+    assert tel.taken_mask == 0b10101             # seqs 4, 2 and 0; 3 the PING, 1 lost
 
 
 class Sink:

@@ -55,6 +55,7 @@ class HostLink:
         self.last_seq: int | None = None           # any frame's, PINGs too: for retries
         self.last_command_seq: int | None = None   # the last command's, PINGs not
         self.commands_ok = 0                       # commands taken, PINGs not counted
+        self.taken_mask = 0                        # bit k: seq last_command_seq - k taken
         self.heartbeats = 0                        # PINGs taken
         self.repeats = 0
         self.last_rx_ns: int | None = None
@@ -126,6 +127,10 @@ class HostLink:
             return
         # counted apart from the heartbeats, so the host sees each command it sent taken
         self.commands_ok += 1
+        # which of the recent seqs were taken: the host tells a lost command from the
+        # ones taken around it, whatever the count (H4)
+        back = 0 if self.last_command_seq is None else (seq - self.last_command_seq) & 0xFF
+        self.taken_mask = ((self.taken_mask << back) | 1) & 0xFFFF
         self.last_command_seq = seq
         self.log.append((t_ns, cmd.name))
         if self.estop:
@@ -205,4 +210,4 @@ class HostLink:
                  | (M.F_POSING if motion == walk.POSE else 0))
         return M.Telemetry(t_ns // 1_000_000, state, flags, self.last_command_seq or 0,
                            self.commands_ok, self.rx_dropped, self.tx_dropped, self.touchdowns, (x, y, z),
-                           (roll, pitch, yaw), tuple(legs))
+                           (roll, pitch, yaw), tuple(legs), self.taken_mask)

@@ -126,7 +126,8 @@ def unpack_command(kind: int, body: bytes) -> HostCommand:
 F_ESTOP, F_DRIVE, F_POSE_OK = 0x01, 0x02, 0x04
 F_TURNING, F_POSING = 0x08, 0x10      # the walk planner's motion under way: a turn, a pose
 
-_TEL_HEAD = struct.Struct(">IBBBHHHH iii iii")
+_TEL_HEAD = struct.Struct(">IBBBHHHHH iii iii")
+TAKEN_WINDOW = 16                # the seqs a telemetry's taken_mask tells of, last_seq's back
 _TEL_LEG = struct.Struct(">BBhhhBBH")
 _TOUCH = struct.Struct(">IBB iii H")
 
@@ -154,6 +155,7 @@ class Telemetry:
     pose_mm: tuple[float, float, float]        # x, y, z, 0.01 mm on the wire
     rpy_rad: tuple[float, float, float]        # roll, pitch, yaw (unwrapped), µrad
     legs: tuple[LegTelemetry, ...]             # six
+    taken_mask: int = 0           # bit k: the command of seq last_seq - k was taken (H4)
 
 
 @dataclass(frozen=True)
@@ -171,7 +173,8 @@ def _sat16(v: int) -> int:
 
 def pack_telemetry(t: Telemetry) -> bytes:
     head = _TEL_HEAD.pack(t.t_ms & 0xFFFFFFFF, t.state, t.flags, t.last_seq & 0xFF,
-                          t.commands_ok & 0xFFFF, _sat16(t.rx_dropped), _sat16(t.tx_dropped),
+                          t.commands_ok & 0xFFFF, t.taken_mask & 0xFFFF,
+                          _sat16(t.rx_dropped), _sat16(t.tx_dropped),
                           t.touchdowns & 0xFFFF,
                           *(round(v * 100) for v in t.pose_mm),
                           *(round(v * 1e6) for v in t.rpy_rad))
@@ -187,8 +190,8 @@ def unpack_telemetry(body: bytes) -> Telemetry:
     legs = tuple(LegTelemetry(f, ph, (a, b, c), ce, rj, mb) for f, ph, a, b, c, ce, rj, mb in
                  (_TEL_LEG.unpack_from(body, _TEL_HEAD.size + i * _TEL_LEG.size)
                   for i in range(6)))
-    return Telemetry(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7],
-                     tuple(v / 100 for v in h[8:11]), tuple(v / 1e6 for v in h[11:14]), legs)
+    return Telemetry(h[0], h[1], h[2], h[3], h[4], h[6], h[7], h[8],
+                     tuple(v / 100 for v in h[9:12]), tuple(v / 1e6 for v in h[12:15]), legs, h[5])
 
 
 def pack_touchdown(e: TouchdownEvent) -> bytes:

@@ -8,10 +8,10 @@ the run can give it, from the simulation thread or the launcher's; the snapshot 
 sample taken when the latest telemetry was beside the robot's estimate.
 
 Every command sent is a `press`, followed until the robot's telemetry says the master
-took it (docs/host-link.md H9): the master counts the commands it takes, heartbeats
-(PINGs) apart, and names the seq of the last one (H4), and it takes them in the order
-sent, so when the count has risen by n and the last seq is a press's, that press and
-the n - 1 before it were taken and any older one still waiting was lost on the link.
+took it (docs/host-link.md H9): the master names the seq of the last command it took,
+heartbeats (PINGs) apart, and which of the 15 seqs before it it took (H4), so each press
+up to the last seq is told taken or lost as its own bytes fared on the link; one still
+waiting past the ack timeout was lost too.
 """
 
 from __future__ import annotations
@@ -98,7 +98,6 @@ class LiveHost:
         self.last_taken: M.HostCommand | None = None
         self.commands_sent = 0                     # commands sent, PINGs not counted
         self.heartbeats = 0                        # PINGs sent
-        self._told = 0                             # the master's count in the last telemetry
         self._estop_told = False                   # the last telemetry had the E-stop latched
         self.trail: list[tuple[float, float]] = []
         self.trail_step_mm = 2.0
@@ -125,25 +124,29 @@ class LiveHost:
 
     def _acknowledge(self, tel: M.Telemetry) -> None:
         """Mark the presses this telemetry tells taken (or lost); see the module's doc."""
-        n = (tel.commands_ok - self._told) & 0xFFFF
-        self._told = tel.commands_ok
         latched = self._estop_told
         self._estop_told = bool(tel.flags & M.F_ESTOP)
         waiting = self._waiting
-        last = next((k for k in range(len(waiting) - 1, -1, -1)
-                     if waiting[k][0]["seq"] == tel.last_seq), None) if n else None
-        if last is not None:
-            first = max(0, last - n + 1)
-            for press, _cmd in waiting[:first]:
-                press["status"] = "lost"
-            for press, cmd in waiting[first:last + 1]:
-                # the master counts a command it refuses under its E-stop latch too
+
+        def back(press) -> int:                  # seqs back from the last one taken
+            return (tel.last_seq - press["seq"]) & 0xFF
+
+        told = [k for k, (press, _cmd) in enumerate(waiting) if back(press) < M.TAKEN_WINDOW] \
+            if tel.taken_mask & 1 else []        # bit 0 clear: nothing taken yet
+        if told:
+            # the presses up to the newest the telemetry tells of; a later one is on its way
+            for press, cmd in waiting[:told[-1] + 1]:
+                k = back(press)
+                if k >= M.TAKEN_WINDOW or not tel.taken_mask >> k & 1:
+                    press["status"] = "lost"
+                    continue
+                # the master takes a command it refuses under its E-stop latch too
                 press["status"] = "refused" if latched else "taken"
                 press["taken_t_ms"] = tel.t_ms
                 latched = latched or cmd.kind == M.ESTOP
                 if press["status"] == "taken":
                     self.last_taken = cmd
-            del waiting[:last + 1]
+            del waiting[:told[-1] + 1]
         while waiting and self.t_ns - waiting[0][0]["sent_t_ns"] > ACK_TIMEOUT_NS:
             waiting.pop(0)[0]["status"] = "lost"
 
