@@ -4,37 +4,47 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test test-slow test-all bench figures mutation clean
+.PHONY: run test test-slow test-all bench figures mutation native clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,native]'
 	touch $(STAMP)
 
-run: $(STAMP)
+# the compiled hot path (docs/native.md): rebuilt when a source changes; without a C
+# compiler it is skipped with a note, and runs use the Python source (the same runs)
+NATIVE  := build/native/manifest.json
+SOURCES := $(shell find mrowa firmware bus plant host tools -name '*.py' -not -path '*/__pycache__/*')
+
+$(NATIVE): $(STAMP) $(SOURCES)
+	$(BIN)/python -m mrowa.tools.native_build
+
+native: $(NATIVE)
+
+run: $(STAMP) $(NATIVE)
 	$(BIN)/mrowa run
 
-test: $(STAMP)
+test: $(STAMP) $(NATIVE)
 	$(BIN)/python -m pytest
 
 # the long tier (`-m slow`): what does not fit the suite's 5 minutes; CI runs it after `make test`
-test-slow: $(STAMP)
+test-slow: $(STAMP) $(NATIVE)
 	$(BIN)/python -m pytest -m slow
 
-test-all: $(STAMP)
+test-all: $(STAMP) $(NATIVE)
 	$(BIN)/python -m pytest -m ''
 
 # the docs' figure blocks re-made by the code that makes them (tools/figures.py)
-figures: $(STAMP)
+figures: $(STAMP) $(NATIVE)
 	$(BIN)/python -m mrowa.tools.figures
 
-bench: $(STAMP)
+bench: $(STAMP) $(NATIVE)
 	$(BIN)/python -m benchmarks
 
 # the conformance suite's mutation score (docs/conformance.md); long, one worker, not in `make test`
 $(VENV)/.installed-mutation: $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[test,mutation]'
+	$(BIN)/python -m pip install --quiet -e '.[test,native,mutation]'
 	touch $@
 
 mutation: $(VENV)/.installed-mutation

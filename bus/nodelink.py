@@ -314,7 +314,7 @@ def unpack_advance_leg_window(data: bytes) -> AdvanceLegWindow:
 
 @dataclass
 class DoneLegWindow:
-    torque_nm: list            # one (3,) row per quantum of the window, in order
+    torque_nm: list | np.ndarray   # one (3,) row per quantum of the window, in order
     q_ref_rad: tuple[float, float, float]      # telemetry: the servo loop's reference at the end
     verdicts: list[bool]       # per MOSI frame of the ADVANCE: accepted?
     registers: list[tuple[int, bytes]] = field(default_factory=list)   # (t_ns loaded, bytes)

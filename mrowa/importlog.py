@@ -2,7 +2,8 @@
 MROWA_IMPORT_LOG names a folder: `make figures` (tools/figures.py) keys a measurement's
 kept output by the files its processes imported, so a change to code it never ran keeps
 it. Every process of the package imports `mrowa` first, children included (the
-environment is inherited), so a run's eight processes each leave their own list."""
+environment is inherited), so a run's eight processes each leave their own list. A
+compiled module (mrowa/native.py) counts as the source it was compiled from."""
 
 from __future__ import annotations
 
@@ -14,7 +15,9 @@ ENV = "MROWA_IMPORT_LOG"
 
 
 def _imported_files() -> list[str]:
-    return sorted({os.path.abspath(f) for name, mod in list(sys.modules.items())
+    from mrowa import native
+    compiled = native.state.sources       # a compiled module's file is its source's
+    return sorted({os.path.abspath(compiled.get(name, f)) for name, mod in list(sys.modules.items())
                    if (name == "mrowa" or name.startswith("mrowa."))
                    and isinstance(f := getattr(mod, "__file__", None), str)})
 

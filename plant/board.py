@@ -69,7 +69,7 @@ class LegBoard:
         self.counts = [self.encoder.counts(0.0)] * JOINTS
 
     # ---- the node's side ------------------------------------------------------------
-    def set_mechanics(self, q_rad, qd_rad_s, foot_contact: bool) -> None:
+    def set_mechanics(self, q_rad, qd_rad_s, foot_contact) -> None:
         counts = self.encoder.counts
         k = self.k
         c, emf = self.counts, self.back_emf_v
@@ -81,7 +81,7 @@ class LegBoard:
         """Run the three circuits for dt_ns from now_ns with the inputs as they are."""
         if dt_ns <= 0:
             return
-        solve = self.circuit.solve
+        circuit = self.circuit
         now = self.now_ns
         current, charge, emf = self.current_a, self.charge, self.back_emf_v
         for j in range(JOINTS):
@@ -93,14 +93,14 @@ class LegBoard:
             dead = self.dead_until_ns[j] - now
             if dead > 0 or not enabled:
                 off = t if not enabled else min(dead, t)
-                i, dq = solve(i, 0.0, False, e, off * 1e-9)
+                i, dq = circuit.solve(i, 0.0, False, e, off * 1e-9)
                 q += dq
                 t -= off
             if t > 0:
                 u = self.duty[j] * self.vs_per_duty
                 if not self.forward[j]:
                     u = -u
-                i, dq = solve(i, u, True, e, t * 1e-9)
+                i, dq = circuit.solve(i, u, True, e, t * 1e-9)
                 q += dq
             current[j] = i
             charge[j] += q
@@ -157,13 +157,15 @@ class LegNode:
         self.next_tick_ns = 0
         self._k = self.board.k
 
-    def advance(self, t_end_ns: int, state: LegMechanicalState) -> LegDrive:
+    # t_end_ns and foot_contact unannotated: numpy's integers and booleans are welcome
+    # (compiled, mrowa/native.py, an annotation would refuse them)
+    def advance(self, t_end_ns, state: LegMechanicalState) -> LegDrive:
         """Run firmware and electronics from the present to t_end_ns against the joint
         state `state` (frozen over the quantum); the torques for the next quantum."""
         return LegDrive(np.array(self.advance_nm(t_end_ns, state.q_rad, state.qd_rad_s,
                                                  state.foot_contact)))
 
-    def advance_nm(self, t_end_ns: int, q_rad, qd_rad_s, foot_contact: bool) -> tuple[float, float, float]:
+    def advance_nm(self, t_end_ns, q_rad, qd_rad_s, foot_contact) -> tuple[float, float, float]:
         """advance() without the objects: the three joint torques (N·m) as floats."""
         t0 = self.t_ns
         t_end_ns = _time_ns(t_end_ns, t0)

@@ -77,7 +77,7 @@ class LegJoints:
         return cls(params.armature_kg_m2, params.gear_damping_nm_s_rad, params.gear_friction_nm)
 
     def start(self, t0_ns: int, q, qd, load_inertia, load_nm, load_rate_nm_s,
-              contact: bool = False, clearance_m: float = 0.0, clearance_per_rad=(0.0, 0.0, 0.0),
+              contact=False, clearance_m: float = 0.0, clearance_per_rad=(0.0, 0.0, 0.0),
               clearance_rate_m_s: float = 0.0) -> None:
         """A window begins at t0_ns from the world's joint state, with its load and the
         foot switch as the world had it."""

@@ -75,7 +75,7 @@ class CurrentSense:
         self._counts_per_v = (1 << ATD_BITS) / params.vref_v
         self._noise_v = params.noise_lsb / self._counts_per_v
         self._random = rng.random
-        self._spare = None          # the pair's second normal draw, kept for the next read
+        self._spare: float | None = None    # the pair's second normal draw, kept for the next read
         self._lo, self._hi = params.rail_low_v, params.rail_high_v
 
     def read(self, current_a: float) -> int:

@@ -106,7 +106,14 @@ def test_a_run_records_the_package_files_its_processes_import_children_too(tmp_p
                     "'-c', 'import mrowa.plant.motor'], check=True)"],
                    check=True, env={**os.environ, importlog.ENV: str(child)})
     assert figures._package_files(importlog.read(str(child)), figures.ROOT) == [
-        "mrowa/__init__.py", "mrowa/importlog.py", "plant/__init__.py", "plant/motor.py"]
+        "mrowa/__init__.py", "mrowa/importlog.py", "mrowa/native.py", "plant/__init__.py",
+        "plant/motor.py"]
+    # a compiled module (mrowa/native.py) is the source it was compiled from
+    grand = tmp_path / "compiled"
+    grand.mkdir()
+    subprocess.run([sys.executable, "-c", "import mrowa.firmware.leg.pd"], check=True,
+                   env={**os.environ, importlog.ENV: str(grand)})
+    assert "firmware/leg/pd.py" in figures._package_files(importlog.read(str(grand)), figures.ROOT)
 
 
 def test_a_kept_output_is_redone_only_when_a_file_its_run_imported_moved(tmp_path, monkeypatch):

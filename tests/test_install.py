@@ -1,6 +1,7 @@
 """The install a fresh clone's `make` runs: no setuptools warning (issue 19), and the
 package's subpackages the same files whether Python starts in the checkout or elsewhere."""
 
+import os
 import shutil
 import subprocess
 import sys
@@ -54,9 +55,11 @@ def test_the_editable_install_prints_no_setuptools_warning(tmp_path):
 def test_the_subpackages_are_the_checkouts_files_from_any_folder(cwd, tmp_path):
     """Why the note does not apply: the checkout's `mrowa/` is the package's own source, and
     `mrowa.firmware` (mapped from firmware/) is found from inside the checkout as well."""
+    # (the Python source: a compiled pd, mrowa/native.py, is in build/native/)
     r = subprocess.run([sys.executable, "-c",
                         "import mrowa, mrowa.firmware.leg.pd as pd; print(mrowa.__file__); print(pd.__file__)"],
-                       cwd=ROOT if cwd == "checkout" else tmp_path, capture_output=True, text=True, check=True)
+                       cwd=ROOT if cwd == "checkout" else tmp_path, capture_output=True, text=True, check=True,
+                       env={**os.environ, "MROWA_NATIVE": "0"})
     init, pd = r.stdout.split()
     assert Path(init) == ROOT / "mrowa" / "__init__.py"
     assert Path(pd) == ROOT / "firmware" / "leg" / "pd.py"

@@ -29,11 +29,9 @@ import sys
 import tomllib
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from mrowa.tools.package_layout import ROOT, stage as stage_package
+
 STAGE = ROOT / "build" / "mutation"
-# pyproject.toml [tool.setuptools] package-dir, as installed
-PACKAGE_DIRS = {"mrowa": "mrowa", "mrowa/firmware": "firmware", "mrowa/bus": "bus",
-                "mrowa/plant": "plant", "mrowa/host": "host", "mrowa/tools": "tools"}
 # functions of a mutated file that are not command handling: no mutants there (the
 # servo loop, construction and status of the leg firmware; the keypoint queue, which no
 # protocol command reaches)
@@ -71,12 +69,7 @@ def stage(dest: Path = STAGE) -> None:
     """build/mutation/: src/mrowa as installed, the suite's test, and a pyproject.toml
     holding [tool.mutmut] (from ours) and a pytest table without our addopts."""
     cfg = _config()
-    src = dest / "src"
-    if src.exists():
-        shutil.rmtree(src)
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for target, folder in sorted(PACKAGE_DIRS.items()):
-        shutil.copytree(ROOT / folder, src / target, ignore=ignore, dirs_exist_ok=True)
+    stage_package(dest / "src")
     for rel, names in NOT_COMMAND_HANDLING.items():
         _mark_not_mutated(dest / rel, names)
     (dest / "tests").mkdir(parents=True, exist_ok=True)

@@ -4,7 +4,10 @@ samples net, so contact bounce (a few ms of chatter on make and break) is ignore
 
 from __future__ import annotations
 
+from mypy_extensions import mypyc_attr
 
+
+@mypyc_attr(native_class=False)    # patched by tests (mrowa/native.py compiles the module)
 class Debounce:
     __slots__ = ("ticks", "_count", "state")
 

@@ -7,19 +7,24 @@ Units: error in encoder counts; velocities in VEL_SCALE-ths of a count per servo
 
 from __future__ import annotations
 
+from mypy_extensions import mypyc_attr
+
 from .peripherals import PWMPER
 
 VEL_SCALE = 16        # velocity fixed point: 1/16 count per tick
 
 
+@mypyc_attr(native_class=False)    # patched by tests (mrowa/native.py compiles the module)
 class PD:
     __slots__ = ("kp_q8", "kd_q8", "deadband_counts", "limit")
 
-    def __init__(self, kp_q8: int, kd_q8: int, deadband_counts: int, limit: int = PWMPER):
+    # the gains unannotated: set_gains checks them itself (compiled, mrowa/native.py, an
+    # annotation would refuse a wrong type first, with another error)
+    def __init__(self, kp_q8, kd_q8, deadband_counts, limit: int = PWMPER):
         self.set_gains(kp_q8, kd_q8, deadband_counts)
         self.limit = limit
 
-    def set_gains(self, kp_q8: int, kd_q8: int, deadband_counts: int) -> None:
+    def set_gains(self, kp_q8, kd_q8, deadband_counts) -> None:
         for name, v, hi in (("kp_q8", kp_q8, 0xFFFF), ("kd_q8", kd_q8, 0xFFFF),
                             ("deadband_counts", deadband_counts, 255)):
             if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= hi:

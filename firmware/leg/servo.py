@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 
+from mypy_extensions import mypyc_attr
+
 from mrowa.firmware import kinematics
 from mrowa.firmware.kinematics import LegGeometry
 
@@ -57,6 +59,9 @@ TOUCHDOWN_STOP_MS = 30.0
 TOUCHDOWN_SINK_MM_PER_S = 5.0
 
 
+# compiled (mrowa/native.py), but a Python class: the conformance mutants and the tests
+# patch its methods and its instances' (a native class has no __dict__ to patch)
+@mypyc_attr(native_class=False)
 class LegFirmware:
     def __init__(self, periph: LegPeripherals, geom: LegGeometry,
                  config: LegFirmwareConfig | None = None):
@@ -84,16 +89,20 @@ class LegFirmware:
         self.atd = [scale.zero_counts] * JOINTS
         self.drive = [0] * JOINTS
         self.boot()
-        self._last_foot = None          # (time ms, q rad) of the last foot target: P5.3.1
-        self._touch_z_mm = None         # P5.3.2's floor: foot z (O_i) where the switch closed, sunk since
+        # (time ms, q rad) of the last foot target: P5.3.1
+        self._last_foot: tuple[float, tuple[float, float, float]] | None = None
+        # P5.3.2's floor: foot z (O_i) where the switch closed, sunk since
+        self._touch_z_mm: float | None = None
         self._floor_ms = 0.0            # when that floor last moved (or was last asked to)
-        self._asked_z_mm = None         # the z the last foot target asked for
-        self._foot_target_mm = None     # the foot target being followed (O_i, as taken)
-        self._target_while_off = [None] * JOINTS   # (counts, ms) commanded with torque off
+        self._asked_z_mm: float | None = None     # the z the last foot target asked for
+        # the foot target being followed (O_i, as taken)
+        self._foot_target_mm: tuple[float, float, float] | None = None
+        # (counts, ms) commanded with torque off
+        self._target_while_off: list[tuple[float, float] | None] = [None] * JOINTS
         self._current_zero = scale.zero_counts
         self._current_limit_counts = scale.counts_away(cfg.current_limit_a)
-        self._rows_of = None             # the motion list _rows was gathered from
-        self._rows = ()
+        self._rows_of: list[MotionQueue] | None = None   # the motion list _rows was gathered from
+        self._rows: tuple[tuple[int, int, list[int], MotionQueue, int, int, OverCurrent, PD], ...] = ()
         for j in range(JOINTS):
             pwm.release(periph, j)
 
@@ -122,8 +131,8 @@ class LegFirmware:
         each one up through its list."""
         self._rows_of = self.motion
         self._rows = tuple(
-            (j, self.zero[j], self._history[j], self.motion[j].next, self.min_counts[j],
-             self.max_counts[j], self.overcurrent[j].sample, self.pd[j].output)
+            (j, self.zero[j], self._history[j], self.motion[j], self.min_counts[j],
+             self.max_counts[j], self.overcurrent[j], self.pd[j])
             for j in range(JOINTS))
         return self._rows
 
@@ -141,7 +150,7 @@ class LegFirmware:
             self.position, self.velocity, self.atd, self.seek, self.seek_velocity, self.drive,
             self.at_limit, self.torque_on)
         rows = self._rows if self._rows_of is self.motion else self._servo_rows()
-        for j, zero, hist, motion_next, lo, hi_c, overcurrent, pd_output in rows:
+        for j, zero, hist, motion, lo, hi_c, overcurrent, pd in rows:
             pos = signed_position(encoder_read(j), zero)
             vel = ((pos - hist[slot]) * VEL_SCALE) >> shift    # mean velocity over the window
             hist[slot] = pos
@@ -149,7 +158,7 @@ class LegFirmware:
             velocity[j] = vel
             atd = atd_read(j)
             atds[j] = atd
-            seek_p, seek_v = motion_next(dt)
+            seek_p, seek_v = motion.next(dt)
             # keypoint tangents can carry a curve past a limit between keypoints: clamp
             if seek_p > hi_c:
                 seek_p, seek_v = float(hi_c), 0.0
@@ -157,7 +166,7 @@ class LegFirmware:
                 seek_p, seek_v = float(lo), 0.0
             seeks[j] = seek_p
             seek_velocity[j] = seek_v
-            if overcurrent(atd) and torque_on[j]:
+            if overcurrent.sample(atd) and torque_on[j]:
                 self._cut(j)
             # at a limit (protocol P8.4): there or past it, or, driven, held against it
             # by a seek at the limit (a free joint's seek pushes nothing)
@@ -166,7 +175,7 @@ class LegFirmware:
                 drive[j] = 0
                 continue
             at_limit[j] = pos <= lo or pos >= hi_c or seek_p <= lo or seek_p >= hi_c
-            out = pd_output(round(seek_p) - pos, int(seek_v * vscale) - vel)
+            out = pd.output(round(seek_p) - pos, int(seek_v * vscale) - vel)
             out = limit_drive(out, pos, lo, hi_c)
             # current limit (foldback): each ATD count above the limit takes one PWM
             # step off the drive's magnitude (2.4 mA ≈ 0.03 V of 7.2 V), so a landing or
@@ -194,9 +203,11 @@ class LegFirmware:
         where the joints are to the target's x, y at the touchdown height, over
         TOUCHDOWN_STOP_MS; run on, it would press the foot into the ground for up to a
         gait tick and tip the body off its other feet."""
-        target = self._foot_target_mm
-        floor = self._touch_z_mm - TOUCHDOWN_PRELOAD_MM
-        if target is None or target[2] >= floor or not all(self.torque_on):
+        target, touch = self._foot_target_mm, self._touch_z_mm
+        if target is None or touch is None:
+            return
+        floor = touch - TOUCHDOWN_PRELOAD_MM
+        if target[2] >= floor or not all(self.torque_on):
             return
         p = (target[0], target[1], floor)
         try:
@@ -238,7 +249,9 @@ class LegFirmware:
         if self.estop:
             raise CommandRejected("command", "emergency stop latched: enable torque first")
 
-    def foot_target(self, x_mm: float, y_mm: float, z_mm: float, move_time_ms: float) -> CommandResult:
+    # a command's arguments unannotated: each method checks its own, as CommandRejected
+    # (compiled, mrowa/native.py, an annotation would refuse a wrong type first)
+    def foot_target(self, x_mm, y_mm, z_mm, move_time_ms) -> CommandResult:
         """IK, then three Hermite moves of the same duration. An unreachable target
         raises kinematics.KinematicsError and changes nothing."""
         p = (_finite(x_mm, "x_mm"), _finite(y_mm, "y_mm"), _finite(z_mm, "z_mm"))
@@ -247,6 +260,7 @@ class LegFirmware:
         touch = self._touch_z_mm
         now_ms = self.ticks * self.tick_ms
         asked_z = p[2]
+        floor: float | None
         if touch is not None and p[2] < touch - TOUCHDOWN_PRELOAD_MM:
             # P5.3.2: standing on the ground, the floor follows the targets down as far
             # as they went down since the last one, no faster than the sink rate over
@@ -266,7 +280,7 @@ class LegFirmware:
         self._foot_target_mm = p
         # P5.3.1: a target that follows the last one within its move time continues a
         # stream; the segment then ends at the stream's chord velocity, not at rest
-        end_v = (0.0, 0.0, 0.0)
+        end_v: tuple[float, ...] = (0.0, 0.0, 0.0)
         last = self._last_foot
         if last is not None and 0.0 < now_ms - last[0] < ms:
             dt = now_ms - last[0]
@@ -274,7 +288,7 @@ class LegFirmware:
         self._last_foot = (now_ms, q)
         return self._move_all(q, ms, end_v)
 
-    def joint_targets(self, q_rad, move_time_ms: float) -> CommandResult:
+    def joint_targets(self, q_rad, move_time_ms) -> CommandResult:
         if len(q_rad) != JOINTS:
             raise CommandRejected("q_rad", f"needs {JOINTS} angles, got {len(q_rad)}")
         q = tuple(_finite(v, f"q_rad[{i}]") for i, v in enumerate(q_rad))
@@ -305,7 +319,7 @@ class LegFirmware:
                 self.motion[j].move_to(targets[j], ms, 0.0 if clamped[j] else end_velocity[j])
             else:
                 self.motion[j].reset(targets[j])
-        return CommandResult(True, tuple(clamped))
+        return CommandResult(True, tuple(clamped))  # type: ignore[arg-type]
 
     def queue_keypoint(self, kp: JointKeypoint) -> CommandResult:
         j = _joint(kp.joint)
@@ -319,9 +333,9 @@ class LegFirmware:
                                             _finite(kp.out_velocity_rad_s, "out_velocity_rad_s") * per_ms))
         flags = [False] * JOINTS
         flags[j] = cl
-        return CommandResult(ok, tuple(flags), queued=ok)
+        return CommandResult(ok, tuple(flags), queued=ok)  # type: ignore[arg-type]
 
-    def torque(self, on: bool, joints=(True, True, True)) -> CommandResult:
+    def torque(self, on, joints=(True, True, True)) -> CommandResult:
         if not isinstance(on, bool):
             raise CommandRejected("on", f"must be true or false, got {on!r}")
         if len(joints) != JOINTS:
@@ -348,7 +362,7 @@ class LegFirmware:
             self.estop = False
         return CommandResult()
 
-    def set_gains(self, joint: int, kp_q8: int, kd_q8: int, deadband_counts: int) -> CommandResult:
+    def set_gains(self, joint, kp_q8, kd_q8, deadband_counts) -> CommandResult:
         j = _joint(joint)
         try:
             self.pd[j].set_gains(kp_q8, kd_q8, deadband_counts)
@@ -382,4 +396,4 @@ class LegFirmware:
             at_limit=self.at_limit[j],
             overcurrent=self.overcurrent[j].tripped,
             torque_on=self.torque_on[j]) for j in range(JOINTS))
-        return LegStatus(self.ticks, joints, self.debounce.state, self.estop)
+        return LegStatus(self.ticks, joints, self.debounce.state, self.estop)  # type: ignore[arg-type]

@@ -6,6 +6,8 @@ register, where it waits to be clocked out by the next transfer (the pipelined r
 
 from __future__ import annotations
 
+from mypy_extensions import mypyc_attr
+
 from mrowa.firmware import kinematics
 from mrowa.firmware.leg import commands as L
 from mrowa.firmware.leg.encoder import ENCODER_COUNTS
@@ -16,6 +18,11 @@ from mrowa.firmware.protocol.slave import LegEndpoint
 CDEG_PER_COUNT = 36000.0 / ENCODER_COUNTS
 
 
+def _cdeg(counts: float) -> int:
+    return max(-18000, min(18000, int(round(counts * CDEG_PER_COUNT))))
+
+
+@mypyc_attr(native_class=False)    # patched by tests (mrowa/native.py compiles the module)
 class SpiSlave:
     def __init__(self, leg: int, node, codec: Codec, geometry: kinematics.LegGeometry):
         self.node = node                     # plant.board.LegNode: firmware on its board
@@ -61,8 +68,8 @@ class SpiSlave:
         firmware's status() builds dataclasses: too slow for every quantum)."""
         fw = self.node.firmware
         s = self.endpoint.state
-        s.q_cdeg = tuple(max(-18000, min(18000, int(round(p * CDEG_PER_COUNT))))
-                         for p in fw.position)
+        p = fw.position
+        s.q_cdeg = (_cdeg(p[0]), _cdeg(p[1]), _cdeg(p[2]))
         s.moving = any(m.moving for m in fw.motion)
         s.foot_contact = fw.debounce.state
         s.overcurrent = any(o.tripped for o in fw.overcurrent)

@@ -46,7 +46,7 @@ class HostLink:
     foot_radius_mm: float = 9.0
     settings: HostLinkSettings = field(default_factory=HostLinkSettings)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.deframer = HF.Deframer()
         self.odometry = LegOdometry(self.legs, self.foot_radius_mm)
         self.inbox: list[tuple[int, M.HostCommand]] = []
@@ -201,8 +201,8 @@ class HostLink:
             if st is None:
                 legs.append(M.LegTelemetry(0, phase, (0, 0, 0), 0, 0, miso_bad.get(leg, 0)))
             else:
-                legs.append(M.LegTelemetry(int(st.flags), phase, tuple(st.q_cdeg), st.crc_errors,
-                                           st.rejects, miso_bad.get(leg, 0)))
+                legs.append(M.LegTelemetry(int(st.flags), phase, tuple(st.q_cdeg),  # type: ignore[arg-type]
+                                           st.crc_errors, st.rejects, miso_bad.get(leg, 0)))
         motion = planner.active.kind if planner.active is not None else None
         flags = ((M.F_ESTOP if self.estop else 0) | (M.F_DRIVE if self.drive else 0)
                  | (M.F_POSE_OK if self.odometry.pose_ok else 0)

@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
+from mypy_extensions import mypyc_attr
+
 from mrowa.firmware import kinematics
 from mrowa.firmware.protocol import commands as C
 from mrowa.firmware.protocol.codec import LEGS, Codec, FrameError, OutOfRange, Unreachable
@@ -47,6 +49,10 @@ class Verdict:
         return self.result.accepted
 
 
+def _ignore(cmd) -> None:
+    """The endpoint's on_command when it is given none."""
+
+
 @dataclass
 class _Answer:
     seq: int = 0
@@ -54,6 +60,7 @@ class _Answer:
     result: C.Result = C.Result.NO_PREVIOUS
 
 
+@mypyc_attr(native_class=False)    # patched by tests and the conformance mutants (mrowa/native.py)
 class LegEndpoint:
     """One leg's SPI-slave protocol logic.
 
@@ -69,7 +76,7 @@ class LegEndpoint:
             raise ValueError(f"leg must be 1..6, got {leg}")
         self.leg = leg
         self.codec = codec or Codec()
-        self.on_command = on_command or (lambda cmd: None)
+        self.on_command = on_command or _ignore
         self.geometry = geometry
         self.default_watchdog_ms = watchdog_ms
         self.state = LegMeasurements()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 
+from mrowa import native
 from mrowa.cluster import liveness
 from mrowa.cluster.launcher import launch
 from mrowa.cluster.options import RunOptions
@@ -197,6 +198,7 @@ def run(args) -> int:
     cores = os.cpu_count() or 1
     ideal = cores * result["sim_s"] / cpu if cpu > 0 else 0.0
     result["sync_efficiency"] = result["rtf"] / ideal if ideal > 0 else None
+    result["code"] = native.state.line()      # compiled or the Python source: the same run
     # a node found hung was killed by the launcher: its problem says so already
     hung = set(result.get("unresponsive", ()))
     failures = [e.describe() for e in outcome.exits
@@ -222,6 +224,8 @@ def print_summary(r: dict) -> None:
     print(f"simulated {r['sim_s']:.3f} s in {r['wall_s']:.2f} s wall: real-time factor {r['rtf']:.2f} "
           f"(lockstep loop {r['loop_rtf']:.2f}, start-up to the first SPI frame {r['startup_s'] or 0:.2f} s, "
           f"sync efficiency {r['sync_efficiency'] or 0:.2f})")
+    if r.get("code"):
+        print(f"code: {r['code']}")
     phases = r.get("world_phase_us")
     if phases:
         from mrowa.cluster.worldloop import PHASES
