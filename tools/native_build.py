@@ -91,8 +91,7 @@ def _up_to_date(sources: dict[str, str]) -> bool:
     except (OSError, ValueError):
         return False
     return (data.get("abi") == native.abi() and data.get("sources") == sources
-            and sorted(data.get("modules", {})) != [] and native.check()[0] is not None
-            and set(native.MODULES) <= set(data["modules"]))
+            and set(native.MODULES) <= set(data.get("modules", ())) and native.check()[0] is not None)
 
 
 def build(force: bool = False) -> int:
