@@ -17,6 +17,7 @@ from mrowa.tools.experiments import cluster_experiment as ke
 from mrowa.tools.experiments import sweep
 
 POINTS = 8                    # seeds 1..8 of one (CRC, BER) point
+PRELOAD = "benchmarks.bench_sweep"    # a Dask worker runs dask_setup as it starts (_timed_dask)
 DURATION_S = 10.0             # simulated seconds a run, as docs/experiments.md §6's sweep runs them
 ROUNDS = 2
 
@@ -38,22 +39,35 @@ def _timed(engine: str, jobs: int = 1, scheduler: str | None = None) -> float:
 def _timed_dask(engine: str) -> float:
     """The sweep through a local Dask cluster of 2 workers, started for it alone: its
     scheduler runs in this process, and left running it slowed the inline (1 worker)
-    sweeps by 7 % here, which a user's `--jobs 1` never has. Its start-up is not timed;
-    its workers start cold, as a pool's do."""
+    sweeps by 7 % here, which a user's `--jobs 1` never has. Its start-up is not timed,
+    and its workers warm up as they start (dask_setup): the local pool's workers are forks
+    of this process, which run() warms first, and a Dask cluster a user keeps is warm
+    after its first point. What is timed is the sweep, as for the pools."""
     import dask
     import distributed
     with tempfile.TemporaryDirectory(prefix="mrowa-bench-dask-") as scratch, \
             dask.config.set({"temporary-directory": scratch}), \
             distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
                                      host="127.0.0.1", scheduler_port=0,
-                                     dashboard_address=None) as cluster:
+                                     dashboard_address=None, preload=[PRELOAD]) as cluster:
         return _timed(engine, scheduler=cluster.scheduler_address)
+
+
+def _warm() -> None:
+    """One short point: the imports, and the first run's one-off costs."""
+    ke.cluster_point({**_points("twin")[0], "duration": 0.2})
+
+
+def dask_setup(worker) -> None:
+    """Dask's preload hook (PRELOAD): each worker warms up as it starts, as this process
+    does before its forks are made."""
+    _warm()
 
 
 def run():
     walls: dict[str, list[float]] = {"twin, 1 worker": [], "twin, 2 workers": [],
                                      "twin, Dask 2 workers": [], "cluster, 1 worker": []}
-    ke.cluster_point(_points("twin")[0])                  # warm this process's imports
+    _warm()                                               # this process, and so its forks
     for _ in range(ROUNDS):
         walls["twin, 1 worker"].append(_timed("twin", 1))
         walls["twin, 2 workers"].append(_timed("twin", 2))
