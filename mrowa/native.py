@@ -31,8 +31,8 @@ ROOT = Path(__file__).resolve().parent.parent      # the checkout (an editable i
 FOLDER = ROOT / "build" / "native"
 MANIFEST = "manifest.json"
 
-# What a run spends its time in (docs/native.md "What is compiled"): the leg node's
-# firmware tick, its board and joints, and the node's window loop.
+# What a run spends its time in (docs/native.md "What is compiled"): the leg firmware's
+# tick and the protocol's leg endpoint, the leg's board and joints, the master's host link.
 MODULES = (
     "mrowa.firmware.leg.curve",
     "mrowa.firmware.leg.encoder",

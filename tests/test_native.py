@@ -139,3 +139,15 @@ def test_the_build_hashes_every_package_module_the_compiled_ones_import():
     # servo.py imports kinematics (IK at touchdown) and the leg's command types
     assert {"firmware/kinematics.py", "firmware/leg/commands.py", "mrowa/native.py"} <= set(read)
     assert "host/twin.py" not in read
+
+
+def test_without_a_compiler_the_build_is_skipped_with_a_note_and_exit_0(monkeypatch, capsys):
+    """make goes on: the runs use the Python source, and the note says why."""
+    before = (native.FOLDER / native.MANIFEST).stat().st_mtime_ns if (native.FOLDER / native.MANIFEST).exists() else None
+    monkeypatch.setattr(native_build, "_up_to_date", lambda sources: False)
+    monkeypatch.setattr(native_build, "_toolchain", lambda: "no C compiler (cc)")
+    assert native_build.build() == 0
+    err = capsys.readouterr().err
+    assert "native build: skipped, no C compiler (cc); runs use the Python source" in err
+    after = (native.FOLDER / native.MANIFEST).stat().st_mtime_ns if (native.FOLDER / native.MANIFEST).exists() else None
+    assert after == before                      # nothing staged, nothing written

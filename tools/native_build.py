@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import ast
 import hashlib
+import importlib.util
 import json
 import os
 import shutil
@@ -77,6 +78,8 @@ def sources_read(modules=native.MODULES) -> dict[str, str]:
 
 def _toolchain() -> str | None:
     """Why this machine cannot compile an extension, or None if it can."""
+    if importlib.util.find_spec("mypyc") is None:
+        return "no mypyc (pip install -e '.[native]', as make does)"
     cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
     if shutil.which(cc) is None:
         return f"no C compiler ({cc})"
