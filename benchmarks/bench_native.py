@@ -31,7 +31,9 @@ print(json.dumps({{"loop_rtf": r["sim_s"] / r["world_wall_s"], "digest": r["dige
 
 
 def _json(cmd: list[str], compiled: bool) -> dict:
-    env = {**os.environ, native.ENV: "1" if compiled else "0"}
+    env = {k: v for k, v in os.environ.items() if k != native.ENV}    # compiled: if built
+    if not compiled:
+        env[native.ENV] = "0"
     out = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if not out.stdout.strip():
         raise RuntimeError(out.stderr)
