@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from cluster_processes import node_pids
 from mrowa.firmware.protocol import commands as C
 from mrowa.scenario import DEFAULT_WINDOW_NS
 
@@ -201,11 +202,6 @@ def test_crc_none_lets_corrupted_targets_reach_the_joints_default_crc_does_not(s
     assert none["max_foot_error_mm"] > dflt["max_foot_error_mm"]
 
 
-def _children_of(pid):
-    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True)
-    return [int(x) for x in out.stdout.split()]
-
-
 def _said_its_hello(pid) -> bool:
     """Node `pid` has said HELLO: its main thread sleeps in a receive on its link (the
     world's WELCOME, or the next ADVANCE), past its start-up. The links are socket pairs,
@@ -225,23 +221,16 @@ def test_kill_9_of_a_leg_halts_the_robot_and_exits_1_naming_the_node(short_walk,
     p = subprocess.Popen([sys.executable, "-m", "mrowa", "run", sc, "--json", "--no-progress"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
-        leg_pid, kids = None, []
+        leg_pid = None
         deadline = time.monotonic() + 600         # a hang guard: the run's end comes first
         while leg_pid is None and time.monotonic() < deadline and p.poll() is None:
-            kids = _children_of(p.pid)
-            for child in kids:
-                try:
-                    cmd = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
-                except OSError:
-                    continue                  # a child that has just exited
-                if b"mrowa.cluster.leg_node" in cmd and cmd[cmd.index(b"--leg") + 1] == b"3":
-                    leg_pid = child
+            leg_pid = node_pids(p.pid).get("leg 3")
             time.sleep(0.05)                  # a process's state: nothing to wait on
         assert leg_pid is not None, "leg 3's process never appeared"
         while p.poll() is None and not _said_its_hello(leg_pid) and time.monotonic() < deadline:
             time.sleep(0.05)                  # not before leg 3 is in (a leg killed before
                                               # its HELLO: tests/test_liveness.py)
-        kids = _children_of(p.pid)
+        kids = list(node_pids(p.pid).values())
         os.kill(leg_pid, signal.SIGKILL)
         out, err = p.communicate(timeout=600)
     finally:
@@ -280,12 +269,12 @@ def _own_tmpdir(tmp_path):
 
 def _started(p):
     """Block until the launcher's first progress line: the world is in its loop, so
-    all eight processes are up and linked."""
+    all eight processes are up and linked; their pids, the spawner's too."""
     line = p.stderr.readline()
     assert "simulated" in line, line
-    kids = _children_of(p.pid)
-    assert len(kids) == 8, kids
-    return kids
+    kids = node_pids(p.pid)                   # and the spawner that forked the nodes
+    assert set(kids) == {"world", "spawner", "master"} | {f"leg {i}" for i in range(1, 7)}, kids
+    return list(kids.values())
 
 
 def _wait_gone(pids, timeout_s=60.0):

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from cluster_processes import all_eight, children_of, node_pids
 from mrowa.bus import nodelink
 from mrowa.cluster.options import RunOptions
 from mrowa.firmware.protocol import host_frames as HF
@@ -36,26 +37,8 @@ at_s = 0.2
 walk_mm = 600.0
 """
 
-NODE_MODULES = {"world": b"mrowa.cluster.world_node", "master": b"mrowa.cluster.master_node"}
-
-
-def _children_of(pid):
-    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True)
-    return [int(x) for x in out.stdout.split()]
-
-
 def _node_pid(launcher_pid: int, node: str) -> int | None:
-    for child in _children_of(launcher_pid):
-        try:
-            cmd = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if node in NODE_MODULES:
-            if NODE_MODULES[node] in cmd:
-                return child
-        elif b"mrowa.cluster.leg_node" in cmd and cmd[cmd.index(b"--leg") + 1] == node[-1].encode():
-            return child
-    return None
+    return node_pids(launcher_pid).get(node)
 
 
 def _in_a_link_receive(pid: int) -> bool:
@@ -84,7 +67,8 @@ def _run_under_way(launcher_pid: int):
     master_cpu = [None]
 
     def check() -> bool:
-        nodes = [k for k in _children_of(launcher_pid) if k != _node_pid(launcher_pid, "world")]
+        nodes = [pid for name, pid in node_pids(launcher_pid).items()
+                 if name not in ("world", "spawner")]
         seen.update(k for k in nodes if _in_a_link_receive(k))
         if len(seen) < 7:
             return False
@@ -116,7 +100,7 @@ def test_a_stopped_node_is_named_every_process_ends_exit_1(tmp_path, node):
                           "--deadline", "1", "--startup-deadline", "60"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        _wait_for("the world, the master and six legs", lambda: len(_children_of(p.pid)) == 8)
+        _wait_for("the world, the master and six legs", lambda: all_eight(p.pid))
         pid = _node_pid(p.pid, node)
         _wait_for("the run under way", _run_under_way(p.pid))
         os.kill(pid, signal.SIGSTOP)
@@ -132,24 +116,26 @@ def test_a_stopped_node_is_named_every_process_ends_exit_1(tmp_path, node):
     assert any(x.startswith(f"{said} stopped answering at t = ") for x in r["problems"]), r["problems"]
     assert r["unresponsive"] == [node]
     assert not Path(f"/proc/{pid}").exists() or b"zombie" in Path(f"/proc/{pid}/status").read_bytes().lower()
-    assert _children_of(p.pid) == []
+    assert children_of(p.pid) == []
 
 
 SITE = """
 import os, signal
-_cmd = open("/proc/self/cmdline", "rb").read().split(b"\\0")
 _who = {who!r}
-if (_who == "master" and b"mrowa.cluster.master_node" in _cmd) or (
-        _who.startswith("leg") and b"mrowa.cluster.leg_node" in _cmd
-        and _cmd[_cmd.index(b"--leg") + 1] == _who[-1].encode()):
-    os.kill(os.getpid(), signal.SIGKILL)     # kill -9, before the node could connect
+
+def _at_birth():
+    # the node spawner names the node it forks in MROWA_NODE (mrowa/cluster/spawner.py)
+    if os.environ.get("MROWA_NODE") == _who:
+        os.kill(os.getpid(), signal.SIGKILL)     # kill -9, before the node could connect
+
+os.register_at_fork(after_in_child=_at_birth)
 """
 
 
 @pytest.mark.parametrize("node", ["leg 3", "master"])
 def test_a_node_killed_before_it_connects_is_named_exit_1_valid_json(tmp_path, node):
-    """kill -9 of a node at its very start (a sitecustomize the node's interpreter runs
-    before anything of ours: deterministic, no race with its start-up). A dead leg is a
+    """kill -9 of a node at its very start (a sitecustomize's fork hook, run in the
+    forked node before anything of ours: deterministic, no race with its start-up). A dead leg is a
     dead leg from the start: the master halts the walk; a dead master is no run."""
     site = tmp_path / "site"
     site.mkdir()

@@ -72,7 +72,8 @@ def test_a_minimal_outside_leg_walks_with_the_rest_built_in(tmp_path):
     assert leg3["mosi"]["clean_accepted"] > 100      # it took the master's frames ...
     assert leg3["miso"]["clean_accepted"] > 100      # ... and the master its status frames
     assert r["distance_m"] > 0.06                     # five legs walk, the sixth holds
-    assert [n["exit"] for n in r["nodes"]] == [0] * 8
+    assert [(n["name"], n["exit"]) for n in r["nodes"]][-1] == ("spawner", 0)
+    assert [n["exit"] for n in r["nodes"]] == [0] * 9    # the eight and the spawner
 
 
 @pytest.mark.parametrize("value, says", [

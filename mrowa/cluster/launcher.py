@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import select
 import selectors
 import shutil
 import signal
@@ -199,7 +200,8 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None,
     outside = outside or {}
     config = opts.memfd()
     pairs = [socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET) for _ in NODE_NAMES[1:]]
-    procs: list[subprocess.Popen] = []
+    procs: list = []                      # subprocess.Popen or SpawnedNode, as NODE_NAMES
+    helpers: list[Spawner] = []
     bar = Progress(progress)
     t_wall0 = time.monotonic()
     env = dict(os.environ)
@@ -221,15 +223,27 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None,
             a.close()
         for o in outside.values():
             o.listener.close()            # the world has its own copy
-        nodes = [["mrowa.cluster.master_node"]] + [["mrowa.cluster.leg_node", "--leg", str(leg)]
-                                                    for leg in range(1, 7)]
-        for k, (argv, (_, b)) in enumerate(zip(nodes, pairs)):
-            if k in outside:
-                procs.append(outside[k].start(config, env))
-            else:
-                procs.append(subprocess.Popen(
-                    _python() + [*argv, *cfg, "--link-fd", str(b.fileno())],
-                    pass_fds=[config, b.fileno()], start_new_session=True, env=env))
+        # the built-in nodes are forked from one interpreter that imported their code
+        # once (cluster/spawner.py); an outside leg is its own program
+        built_in = {k: b.fileno() for k, (_, b) in enumerate(pairs) if k not in outside}
+        if built_in:
+            report_r, report_w = os.pipe()
+            try:
+                spawner = Spawner(subprocess.Popen(
+                    _python() + ["mrowa.cluster.spawner", *cfg, "--report-fd", str(report_w),
+                                 "--link-fds", ",".join(f"{'master' if k == 0 else k}={fd}"
+                                                        for k, fd in built_in.items())],
+                    pass_fds=[config, report_w, *built_in.values()], start_new_session=True,
+                    env=env), report_r, opts.startup_deadline_s)
+            except BaseException:
+                os.close(report_r)
+                raise
+            finally:
+                os.close(report_w)
+            helpers.append(spawner)
+        for k, (_, b) in enumerate(pairs):
+            procs.append(outside[k].start(config, env) if k in outside else
+                         SpawnedNode(spawner, NODE_NAMES[k + 1]))
             b.close()
         if not outside:                   # an outside leg may open it by its /proc path
             os.close(config)
@@ -240,7 +254,7 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None,
             first_frame, result_text = _watch(world, bar, RESULT_PREFIX, opts, on_truth)
         except NodeFailed as e:          # the world itself stopped answering
             bar.close()
-            exits = _reap(procs, force=True, grace_s=0.0)
+            exits = _reap(procs, force=True, grace_s=0.0) + _reap_helpers(helpers)
             return RunOutcome(liveness.failed_result(opts, [str(e)], ["world"]), exits,
                               time.monotonic() - t_wall0, None)
         bar.close()
@@ -250,7 +264,7 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None,
         for name, p in zip(NODE_NAMES, procs):
             if name in hung and p.poll() is None:
                 p.kill()
-        exits = _reap(procs)
+        exits = _reap(procs) + _reap_helpers(helpers)
         if result is None:
             raise CheckFailed("the world ended without a result: "
                               + "; ".join(e.describe() for e in exits if e.returncode))
@@ -259,6 +273,7 @@ def _launch(opts: RunOptions, progress: bool, on_start, on_truth=None,
     except BaseException:
         bar.close()
         _reap(procs, force=True)
+        _reap_helpers(helpers, force=True)
         raise
     finally:
         for a, b in pairs:
@@ -329,6 +344,128 @@ def _watch(world: subprocess.Popen, bar: Progress, result_prefix: str, opts: Run
                         on_truth(truth)
 
 
+class Spawner:
+    """The node spawner's process (cluster/spawner.py) and what its report has said so
+    far: each node's pid when it was forked, then its exit code and CPU time."""
+
+    def __init__(self, proc: subprocess.Popen, report_fd: int, startup_s: float):
+        self.proc, self.fd, self.startup_s = proc, report_fd, startup_s
+        self.pids: dict[str, int] = {}
+        self.exits: dict[int, tuple[int, float]] = {}
+        self.closed = False
+        self._buf = b""
+
+    def _pump(self, timeout: float | None) -> bool:
+        """Read what the report has (waiting up to `timeout`); False if nothing came."""
+        if self.closed:
+            return False
+        ready, _, _ = select.select([self.fd], [], [], timeout)
+        if not ready:
+            return False
+        chunk = os.read(self.fd, 1 << 12)
+        if not chunk:
+            self.closed = True
+            os.close(self.fd)
+            return True
+        *lines, self._buf = (self._buf + chunk).split(b"\n")
+        for line in lines:
+            f = line.decode().split(" ")
+            if f[0] == "spawned" and len(f) >= 3:
+                self.pids[" ".join(f[1:-1])] = int(f[-1])
+            elif f[0] == "exit" and len(f) == 4:
+                self.exits[int(f[1])] = (int(f[2]), float(f[3]))
+        return True
+
+    def until(self, done, timeout: float | None) -> bool:
+        """Read the report until done() holds, it closed, or `timeout` passed."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not done():
+            if self.closed:
+                return False
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            if not self._pump(left) and left == 0.0:
+                return False
+        return True
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            os.close(self.fd)
+
+
+class SpawnedNode:
+    """A node the spawner forked, as the launcher handles a process it started itself
+    (a subprocess.Popen's pid, poll, wait, terminate, kill and returncode): its exit and
+    CPU time come from the spawner's report, its signals go to its pid."""
+
+    stdout = None
+
+    def __init__(self, spawner: Spawner, name: str):
+        self.spawner, self.name = spawner, name
+        self.returncode: int | None = None
+
+    @property
+    def pid(self) -> int:
+        """0 if the spawner never forked it (it failed first)."""
+        sp = self.spawner
+        sp.until(lambda: self.name in sp.pids, sp.startup_s)
+        return sp.pids.get(self.name, 0)
+
+    def wait_for(self, timeout: float | None) -> bool:
+        """Its exit (True), or False if it still runs when `timeout` runs out."""
+        if self.returncode is not None:
+            return True
+        pid, sp = self.pid, self.spawner
+        if pid:
+            sp.until(lambda: pid in sp.exits, timeout)
+        if pid in sp.exits:
+            self.returncode, _CPU[pid] = sp.exits[pid]
+        elif sp.closed or not pid:
+            # the spawner ended without a word of it (never forked, or killed itself):
+            # end it outright, if it is there at all
+            if pid:
+                _signal_pid(pid, signal.SIGKILL)
+            self.returncode = -signal.SIGKILL if pid else 1
+        return self.returncode is not None
+
+    def poll(self) -> int | None:
+        self.wait_for(0.0)
+        return self.returncode
+
+    def send_signal(self, sig: int) -> None:
+        if self.poll() is None:
+            _signal_pid(self.pid, sig)
+
+    def terminate(self) -> None:
+        self.send_signal(signal.SIGTERM)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+def _signal_pid(pid: int, sig: int) -> None:
+    if pid > 0:                            # never 0 or -1: a process group, everything
+        try:
+            os.kill(pid, sig)
+        except ProcessLookupError:
+            pass
+
+
+def _reap_helpers(helpers: list[Spawner], force: bool = False) -> list[NodeExit]:
+    """The spawner ends once it has reaped its nodes (or is ended); its exit, and the
+    CPU its one start-up took for all the nodes it forked."""
+    exits = []
+    for sp in helpers:
+        if force and sp.proc.poll() is None:
+            sp.proc.terminate()
+        if not _wait(sp.proc, 5.0):
+            sp.proc.kill()
+            _wait(sp.proc, None)
+        sp.close()
+        exits.append(NodeExit("spawner", sp.proc.pid, sp.proc.returncode, _CPU.pop(sp.proc.pid, 0.0)))
+    return exits
+
+
 def _reap(procs: list[subprocess.Popen], force: bool = False, grace_s: float = 5.0) -> list[NodeExit]:
     """Wait for every process; terminate then kill whatever does not end in time."""
     if force:
@@ -352,11 +489,13 @@ def _reap(procs: list[subprocess.Popen], force: bool = False, grace_s: float = 5
 _CPU: dict[int, float] = {}        # pid -> CPU seconds, from wait4's resource usage
 
 
-def _wait(p: subprocess.Popen, timeout: float | None = None) -> bool:
+def _wait(p, timeout: float | None = None) -> bool:
     """Reap `p` with wait4, keeping its CPU time; False if it is still running when
-    `timeout` runs out."""
+    `timeout` runs out. A forked node's comes from the spawner's report."""
     if p.returncode is not None:
         return True
+    if isinstance(p, SpawnedNode):
+        return p.wait_for(timeout)
     deadline = None if timeout is None else time.monotonic() + timeout
     while True:
         try:
