@@ -9,16 +9,16 @@ import sys
 from mrowa import importlog
 
 
-def _run(tmp_path, *args, env=None):
+def _run(tmp_path, *args, env=None, duration="0.3"):
     p = subprocess.run([sys.executable, "-m", "mrowa", "run", "--json", "--no-progress",
-                        "--duration", "0.3", *args], capture_output=True, text=True,
+                        "--duration", duration, *args], capture_output=True, text=True,
                        env=env, timeout=600)
     assert p.returncode == 0, p.stderr[-1500:]
     return json.loads(p.stdout)
 
 
 def test_each_forked_node_is_its_own_process_reaped_with_its_exit_and_cpu(tmp_path):
-    r = _run(tmp_path)
+    r = _run(tmp_path, duration="2")
     nodes = {n["name"]: n for n in r["nodes"]}
     assert list(nodes) == ["world", "master"] + [f"leg {i}" for i in range(1, 7)] + ["spawner"]
     pids = [n["pid"] for n in r["nodes"]]
@@ -27,6 +27,11 @@ def test_each_forked_node_is_its_own_process_reaped_with_its_exit_and_cpu(tmp_pa
     # each node's CPU is its own run's; the start-up the nodes share is the spawner's
     assert all(n["cpu_s"] > 0 for n in r["nodes"])
     assert r["cpu_s"] == sum(n["cpu_s"] for n in r["nodes"])
+    # the spawner's own (their one start-up, ~0.4 s, under the seven's 2 s of run):
+    # wait4's would hold the seven nodes' it reaped as well, counted twice
+    assert nodes["spawner"]["cpu_s"] < sum(n["cpu_s"] for k, n in nodes.items()
+                                           if k not in ("world", "spawner"))
+    assert r["sync_efficiency"] <= 1.0
     assert r["problems"] == [] and r["dead_legs"] == []
 
 

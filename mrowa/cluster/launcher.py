@@ -353,6 +353,7 @@ class Spawner:
         self.pids: dict[str, int] = {}
         self.exits: dict[int, tuple[int, float]] = {}
         self.closed = False
+        self.own_cpu_s: float | None = None      # its own, without the nodes it reaped
         self._buf = b""
 
     def _pump(self, timeout: float | None) -> bool:
@@ -374,6 +375,8 @@ class Spawner:
                 self.pids[" ".join(f[1:-1])] = int(f[-1])
             elif f[0] == "exit" and len(f) == 4:
                 self.exits[int(f[1])] = (int(f[2]), float(f[3]))
+            elif f[0] == "done" and len(f) == 2:
+                self.own_cpu_s = float(f[1])
         return True
 
     def until(self, done, timeout: float | None) -> bool:
@@ -461,8 +464,13 @@ def _reap_helpers(helpers: list[Spawner], force: bool = False) -> list[NodeExit]
         if not _wait(sp.proc, 5.0):
             sp.proc.kill()
             _wait(sp.proc, None)
+        sp.until(lambda: sp.own_cpu_s is not None, 0.0)
         sp.close()
-        exits.append(NodeExit("spawner", sp.proc.pid, sp.proc.returncode, _CPU.pop(sp.proc.pid, 0.0)))
+        # wait4's figure holds the nodes it reaped too: the nodes' are booked as theirs
+        whole = _CPU.pop(sp.proc.pid, 0.0)
+        cpu = sp.own_cpu_s if sp.own_cpu_s is not None else max(
+            0.0, whole - sum(c for _code, c in sp.exits.values()))
+        exits.append(NodeExit("spawner", sp.proc.pid, sp.proc.returncode, cpu))
     return exits
 
 

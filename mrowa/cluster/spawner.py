@@ -13,6 +13,8 @@ to its name ("master", "leg 3"). On R the spawner reports, one line each:
     spawned NAME PID      when the node is forked (NAME "master" or "leg K")
     exit PID CODE CPU_S   when it is reaped: its exit code (negative: the signal that
                           ended it) and its user + system CPU seconds
+    done CPU_S            at the end: the spawner's own CPU seconds, the start-up the
+                          nodes share (its exit status's would hold theirs too)
 
 and it exits once it has reaped every node."""
 
@@ -22,6 +24,7 @@ import argparse
 import atexit
 import ctypes
 import os
+import resource
 import signal
 import sys
 import traceback
@@ -113,6 +116,10 @@ def main(argv: list[str] | None = None) -> int:
             children.discard(pid)
             say(f"exit {pid} {os.waitstatus_to_exitcode(status)} "
                 f"{usage.ru_utime + usage.ru_stime:.6f}")
+    # its own CPU (the nodes' shared start-up): its exit status's would count the nodes
+    # it reaped as well
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    say(f"done {me.ru_utime + me.ru_stime:.6f}")
     try:
         report.close()
     except OSError:
