@@ -322,9 +322,13 @@ class WorldLoop:
         if self.master_until < t1 - self.quantum:    # the first window: its queues
             self._run_master(t1 - self.quantum)
         self._bus_start(t0, t1)
-        self._exchange(t0, t1)
+        until = min(t1 + self.window - self.quantum, self.end_ns)
+        due = self._exchange(t0, t1, until)
         self._verdicts()
         self._physics(t0, t1)
+        if due is not None:
+            self._finish_master(due, until)
+        self._pair_attitudes(t1)
         self.t = t1
         self.quanta += (t1 - t0) // self.quantum
         return self._pace(t1)
@@ -382,17 +386,29 @@ class WorldLoop:
 
     # -- exchange ---------------------------------------------------------------------
 
-    def _exchange(self, t0: int, t1: int) -> None:
+    def _exchange(self, t0: int, t1: int, until: int) -> int | None:
         """ADVANCE the legs over [t0, t1) and the master (with the UART) over the
-        quanta ending up to a window ahead; then the legs' DONEs."""
-        self._run_master(min(t1 + self.window - self.quantum, self.end_ns),
-                         lambda: self._send_legs(t0, t1))
+        quanta ending up to `until`, a window ahead; then the legs' DONEs. Returns the
+        quantum whose DONE the master still owes, if it was due: that DONE (the queue of
+        a boundary in the next window) is taken after the physics, which the master's
+        gait tick thus overlaps (_finish_master)."""
+        self._send_legs(t0, t1)
         self._recv_legs(t0, t1)
+        return self._run_master(until, overlap=True)
 
-    def _run_master(self, until: int, send_legs=None) -> None:
+    def _finish_master(self, e: int, until: int) -> None:
+        """The master's DONE for the quantum ending at e, then the UART's and the
+        master's quanta after it up to `until`, as _run_master would have run them."""
+        self._uart(e, self._recv_master(e))
+        self.master_until = e
+        self._run_master(until)
+
+    def _run_master(self, until: int, send_legs=None, overlap: bool = False) -> int | None:
         """The master's quanta and the UART's, in order, up to the one ending at
         `until`; `send_legs` is called right after the first ADVANCE to the master, so
-        the legs run while the master does (or first, if the master is not due)."""
+        the legs run while the master does (or first, if the master is not due). With
+        `overlap`, it returns at the first quantum the master is due, its ADVANCE sent
+        and its DONE not yet taken (_finish_master takes it); else None."""
         q = self.quantum
         due = (self.master_idle_until // q + 1) * q
         if send_legs is not None and due > until:
@@ -406,6 +422,8 @@ class WorldLoop:
                 if send_legs is not None:
                     send_legs()
                     send_legs = None
+                if overlap:
+                    return e
                 tx = self._recv_master(e)
             elif len(self.uart_rx) >= nodelink.UART_BLOCK_MAX:
                 tx = self._wake_master_for_uart(e)
@@ -414,6 +432,7 @@ class WorldLoop:
             e += q
         if send_legs is not None:
             send_legs()
+        return None
 
     # -- UART -------------------------------------------------------------------------
 
@@ -624,7 +643,6 @@ class WorldLoop:
         oldest = self.in_flight[0][0] if self.in_flight else t1
         for leg in self.legs.values():
             leg.forget_before(oldest)
-        self._pair_attitudes(t1)
 
     # -- sampling ---------------------------------------------------------------------
 
