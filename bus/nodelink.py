@@ -8,6 +8,7 @@ a LinkError naming what is wrong.
 
 from __future__ import annotations
 
+import itertools
 import math
 import struct
 from dataclasses import dataclass, field
@@ -320,11 +321,24 @@ class DoneLegWindow:
     registers: list[tuple[int, bytes]] = field(default_factory=list)   # (t_ns loaded, bytes)
 
 
+_TORQUES: dict[int, struct.Struct] = {}      # n quanta -> "<{3n}d"
+
+
+def _torques(n: int) -> struct.Struct:
+    s = _TORQUES.get(n)
+    if s is None:
+        s = _TORQUES[n] = struct.Struct(f"<{3 * n}d")
+    return s
+
+
 def pack_done_leg_window(d: DoneLegWindow) -> bytes:
     n = len(d.torque_nm)
+    flat = list(itertools.chain.from_iterable(d.torque_nm))   # (struct: no numpy per window)
+    if len(flat) != 3 * n:
+        raise ValueError(f"DONE_LEG_WINDOW: {len(flat)} torques for {n} quanta of 3 joints")
     parts = [_header(DONE_LEG_WINDOW),
              _DONE_WIN.pack(*d.q_ref_rad, n, len(d.verdicts), len(d.registers)),
-             np.asarray(d.torque_nm, dtype="<f8").reshape(n, 3).tobytes(),
+             _torques(n).pack(*flat),
              bytes(1 if v else 0 for v in d.verdicts)]
     for t_ns, frame in d.registers:
         parts.append(_REGISTER.pack(t_ns, len(frame)))

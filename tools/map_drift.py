@@ -81,10 +81,8 @@ def _fine_windows(loop, fine_ns: int):
         return orig()
     loop.window_step = window_step
 
-    def exchange(t0, t1):         # the master still runs a whole W ahead
-        loop._run_master(min(t1 + coarse - loop.quantum, loop.end_ns), lambda: loop._send_legs(t0, t1))
-        loop._recv_legs(t0, t1)
-    loop._exchange = exchange
+    # the master still runs a whole W ahead
+    loop._master_horizon = lambda t1: min(t1 + coarse - loop.quantum, loop.end_ns)
     return state
 
 

@@ -322,7 +322,7 @@ class WorldLoop:
         if self.master_until < t1 - self.quantum:    # the first window: its queues
             self._run_master(t1 - self.quantum)
         self._bus_start(t0, t1)
-        until = min(t1 + self.window - self.quantum, self.end_ns)
+        until = self._master_horizon(t1)
         due = self._exchange(t0, t1, until)
         self._verdicts()
         self._physics(t0, t1)
@@ -385,6 +385,11 @@ class WorldLoop:
             del self.in_flight[:done]
 
     # -- exchange ---------------------------------------------------------------------
+
+    def _master_horizon(self, t1: int) -> int:
+        """The end of the last quantum the master runs to in the window ending at t1: a
+        window ahead."""
+        return min(t1 + self.window - self.quantum, self.end_ns)
 
     def _exchange(self, t0: int, t1: int, until: int) -> int | None:
         """ADVANCE the legs over [t0, t1) and the master (with the UART) over the
@@ -514,6 +519,9 @@ class WorldLoop:
             clearance, per_rad, body_rate = world.foot_clearance()
             if not self.predict_contact:
                 per_rad, body_rate = np.zeros((6, 3)), np.zeros(6)
+            # Python numbers, each array converted at once
+            rows = (load.inertia.tolist(), load.torque.tolist(), load.rate.tolist(),
+                    clearance.tolist(), per_rad.tolist(), body_rate.tolist(), contact.tolist())
         for i, leg in self.legs.items():
             if not leg.alive:
                 continue
@@ -522,11 +530,10 @@ class WorldLoop:
                     t1, q_rows[i - 1], qd_rows[i - 1], contact[i - 1],
                     [(t, f) for _take, t, f in leg.inbox])
             else:
+                inertia, torque, rate, clear, per, body, touch = (r[i - 1] for r in rows)
                 msg = nodelink.pack_advance_leg_window(nodelink.AdvanceLegWindow(
-                    t1, q_rows[i - 1], qd_rows[i - 1], bool(contact[i - 1]),
-                    load.inertia[i - 1].tolist(), load.torque[i - 1].tolist(),
-                    load.rate[i - 1].tolist(), float(clearance[i - 1]), per_rad[i - 1].tolist(),
-                    float(body_rate[i - 1]), leg.inbox))
+                    t1, q_rows[i - 1], qd_rows[i - 1], touch, inertia, torque, rate, clear,
+                    per, body, leg.inbox))
             leg.waiting, leg.pending, leg.inbox = leg.pending, [], []
             try:
                 leg.sock.send(msg)
