@@ -113,3 +113,25 @@ def test_a_leg_that_answers_a_malformed_done_is_closed_and_booked_dead(tmp_path,
     said = [p for p in r["problems"] if p.startswith("leg 3 ")]
     assert len(said) == 1 and "broke its link" in said[0] and "the world closed it" in said[0], r["problems"]
     assert r["dead_legs"] == [3], r["dead_legs"]
+
+
+def test_the_twins_windows_as_contents_are_the_same_run_as_its_windows_as_bytes():
+    """The in-process twin hands a leg its window as the message's contents, not packed
+    (mrowa/cluster/inprocess.py): packing is exact, so the run is the one the bytes give,
+    bit for bit, bit errors and all."""
+    from mrowa.cluster import inprocess
+    from mrowa.cluster.inprocess import LocalLink
+    from mrowa.cluster.leg_node import LegProcess
+    from mrowa.cluster.master_node import MasterNode, build
+    from mrowa.cluster.options import RunOptions
+    from mrowa.cluster.worldloop import WorldLoop
+    opts = RunOptions(duration_s=1.5, seed=7, ber=1e-3)
+    contents = inprocess.run(opts)
+    legs = {leg: LegProcess(leg, opts) for leg in range(1, 7)}
+    links = {leg: (LocalLink(p.on_welcome, p.on_advance), 0) for leg, p in legs.items()}
+    master = MasterNode(build(opts))
+    as_bytes = WorldLoop(opts, LocalLink(master.on_welcome, master.on_advance), links,
+                         lambda t, total: None).run()
+    assert as_bytes["digest"] == contents["digest"]
+    assert as_bytes["ledger"] == contents["ledger"]
+    assert as_bytes["ledger"]["legs"][0]["mosi"]["corrupted_rejected"] > 0    # errors were in it

@@ -84,11 +84,14 @@ class LegProcess:
             seek[2] / COUNTS_PER_RAD, self._flags, verdicts, out)
 
     def on_window(self, msg: bytes) -> bytes:
+        return nodelink.pack_done_leg_window(self.window(nodelink.unpack_advance_leg_window(msg)))
+
+    def window(self, a: nodelink.AdvanceLegWindow) -> nodelink.DoneLegWindow:
         """One window, quantum by quantum as on_advance runs one: the frames taken at
         their tick, the watchdog polled, the firmware and board run against the leg's
         own joints and foot switch, then the joints move with the quantum's torques
-        against the load (plant/joints.py)."""
-        a = nodelink.unpack_advance_leg_window(msg)
+        against the load (plant/joints.py). The in-process twin calls it with the
+        message's contents as they would unpack (mrowa/cluster/inprocess.py)."""
         t, quantum = self._t_ns, self._quantum_ns
         if (a.t_end_ns - t) % quantum or a.t_end_ns <= t:
             raise nodelink.LinkError(f"ADVANCE_LEG_WINDOW: window [{t}, {a.t_end_ns}) ns is not "
@@ -132,9 +135,9 @@ class LegProcess:
             t += quantum
         self._t_ns = t
         seek = node.firmware.seek
-        return nodelink.pack_done_leg_window(nodelink.DoneLegWindow(
+        return nodelink.DoneLegWindow(
             torques, (seek[0] / COUNTS_PER_RAD, seek[1] / COUNTS_PER_RAD, seek[2] / COUNTS_PER_RAD),
-            verdicts, registers))
+            verdicts, registers)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -531,9 +531,14 @@ class WorldLoop:
                     [(t, f) for _take, t, f in leg.inbox])
             else:
                 inertia, torque, rate, clear, per, body, touch = (r[i - 1] for r in rows)
-                msg = nodelink.pack_advance_leg_window(nodelink.AdvanceLegWindow(
-                    t1, q_rows[i - 1], qd_rows[i - 1], touch, inertia, torque, rate, clear,
-                    per, body, leg.inbox))
+                a = nodelink.AdvanceLegWindow(t1, q_rows[i - 1], qd_rows[i - 1], touch, inertia,
+                                              torque, rate, clear, per, body, leg.inbox)
+                send_window = getattr(leg.sock, "send_window", None)    # in-process
+                if send_window is not None:
+                    leg.waiting, leg.pending, leg.inbox = leg.pending, [], []
+                    send_window(a)
+                    continue
+                msg = nodelink.pack_advance_leg_window(a)
             leg.waiting, leg.pending, leg.inbox = leg.pending, [], []
             try:
                 leg.sock.send(msg)
@@ -577,7 +582,7 @@ class WorldLoop:
         if self.load is None:
             tq, q_ref, _flags, verdicts, miso = nodelink.unpack_done_leg_fast(data)
             return tq, q_ref, verdicts, ([(t0, miso)] if miso else ())   # empty: unchanged
-        d = nodelink.unpack_done_leg_window(data)
+        d = data if isinstance(data, nodelink.DoneLegWindow) else nodelink.unpack_done_leg_window(data)
         if len(d.torque_nm) != n:
             raise nodelink.LinkError(f"DONE_LEG_WINDOW has {len(d.torque_nm)} torques for "
                                      f"{n} quanta")
