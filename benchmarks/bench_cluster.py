@@ -70,6 +70,8 @@ def run() -> list[tuple]:
         for phase in PHASES:
             rows.append((f"{n}: world's wall time: {phase}",
                          med(r["world_phase_us"][phase] for r in rs), "µs per ms", "mean"))
+        rows.append((f"{n}: world's own CPU, all phases", med(sum(r["world_cpu_us"].values()) for r in rs),
+                     "µs per ms", "its thread's CPU time: the loop's floor"))
         rows.append((f"{n}: digest equal across repeats", str(len({r['digest'] for r in rs}) == 1), "", ""))
     rows.append(("in-process twin (tight): loop RTF", med(t["loop_rtf"] for t in twins), "×",
                  "one core, no exchange"))

@@ -101,6 +101,10 @@ def test_summary_fields_and_ledger_invariant(short_walk):
     assert set(phases) == {"advance", "master", "host", "legs", "physics", "bus", "books"}
     assert all(v >= 0 for v in phases.values()) and phases["physics"] > 0
     assert sum(phases.values()) <= r["world_wall_s"] / (r["sim_s"] / 1e-3) * 1e6   # 1 ms quanta
+    # and its own CPU in each, never more than the wall time the phase took
+    cpu = r["world_cpu_us"]
+    assert set(cpu) == set(phases) and cpu["physics"] > 0
+    assert all(0 <= cpu[k] <= phases[k] * 1.01 + 1.0 for k in phases), (cpu, phases)
 
 
 def test_flat_walk_distance_within_10_percent(tmp_path):

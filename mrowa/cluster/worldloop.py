@@ -284,6 +284,8 @@ class WorldLoop:
         self.next_progress = 0
         self.wall0 = time.monotonic()
         self.spent = dict.fromkeys(PHASES, 0.0)
+        self.cpu = dict.fromkeys(PHASES, 0.0)
+        self._cpu_mark = time.thread_time()
         self.quanta = 0
         self._mark = time.perf_counter()
 
@@ -338,6 +340,9 @@ class WorldLoop:
         now = time.perf_counter()
         self.spent[phase] += now - self._mark
         self._mark = now
+        cpu = time.thread_time()          # the world's own work, without its waits
+        self.cpu[phase] += cpu - self._cpu_mark
+        self._cpu_mark = cpu
 
     # -- bus --------------------------------------------------------------------------
 
@@ -799,6 +804,7 @@ class WorldLoop:
         result.update(host_result)
         q = self.quanta
         result["world_phase_us"] = {k: v / q * 1e6 if q else 0.0 for k, v in self.spent.items()}
+        result["world_cpu_us"] = {k: v / q * 1e6 if q else 0.0 for k, v in self.cpu.items()}
         result["coupling"] = self.setup.coupling
         result["window_ns"] = self.window
         result["unresponsive"] = [self.failed.node] if self.failed and self.failed.hung else []
