@@ -413,25 +413,16 @@ class WorldLoop:
         self.master_until = e
         self._run_master(until)
 
-    def _run_master(self, until: int, send_legs=None, overlap: bool = False) -> int | None:
+    def _run_master(self, until: int, overlap: bool = False) -> int | None:
         """The master's quanta and the UART's, in order, up to the one ending at
-        `until`; `send_legs` is called right after the first ADVANCE to the master, so
-        the legs run while the master does (or first, if the master is not due). With
-        `overlap`, it returns at the first quantum the master is due, its ADVANCE sent
-        and its DONE not yet taken (_finish_master takes it); else None."""
+        `until`. With `overlap`, it returns at the first quantum the master is due, its
+        ADVANCE sent and its DONE not yet taken (_finish_master takes it); else None."""
         q = self.quantum
-        due = (self.master_idle_until // q + 1) * q
-        if send_legs is not None and due > until:
-            send_legs()
-            send_legs = None
         e = self.master_until + q
         while e <= until:
             tx = b""
             if self.master_idle_until < e:
                 self._send_master(e)
-                if send_legs is not None:
-                    send_legs()
-                    send_legs = None
                 if overlap:
                     return e
                 tx = self._recv_master(e)
@@ -440,8 +431,6 @@ class WorldLoop:
             self._uart(e, tx)
             self.master_until = e
             e += q
-        if send_legs is not None:
-            send_legs()
         return None
 
     # -- UART -------------------------------------------------------------------------
@@ -538,13 +527,12 @@ class WorldLoop:
                 inertia, torque, rate, clear, per, body, touch = (r[i - 1] for r in rows)
                 a = nodelink.AdvanceLegWindow(t1, q_rows[i - 1], qd_rows[i - 1], touch, inertia,
                                               torque, rate, clear, per, body, leg.inbox)
-                send_window = getattr(leg.sock, "send_window", None)    # in-process
-                if send_window is not None:
-                    leg.waiting, leg.pending, leg.inbox = leg.pending, [], []
-                    send_window(a)
-                    continue
-                msg = nodelink.pack_advance_leg_window(a)
+                # in-process (the twin), the window goes as it is, not packed
+                msg = None if hasattr(leg.sock, "send_window") else nodelink.pack_advance_leg_window(a)
             leg.waiting, leg.pending, leg.inbox = leg.pending, [], []
+            if msg is None:
+                leg.sock.send_window(a)
+                continue
             try:
                 leg.sock.send(msg)
             except OSError:
