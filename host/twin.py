@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from mrowa.cluster.inprocess import LocalLink
+from mrowa.cluster.inprocess import LocalLegLink, LocalLink
 from mrowa.cluster.leg_node import LegProcess
 from mrowa.cluster.master_node import MasterNode, build, host_link
 from mrowa.cluster.options import RunOptions
@@ -67,8 +67,7 @@ def loop(opts: RunOptions, session: HostSessionConfig | None = None, host=None,
     world_host = WorldHost(far, session, opts.seed_or, sc.terrain, sc.model.foot_radius_mm,
                            (p.x_mm, p.y_mm, p.yaw_deg))
     master = MasterNode(unit, link, interactive)
-    links = {leg: (LocalLink(lp.on_welcome, lp.on_advance), 0)
-             for leg, lp in ((i, LegProcess(i, opts)) for i in range(1, 7))}
+    links = {leg: (LocalLegLink(LegProcess(leg, opts)), 0) for leg in range(1, 7)}
     seen = None
     if truth is not None:
         from mrowa.host.truth import Truth

@@ -13,20 +13,12 @@ from mrowa.cluster.worldloop import WorldLoop
 
 
 class LocalLink:
-    """send(message) runs the node at once; recv() hands back its answer. A leg's
-    window goes as the message's contents (send_window): packing them to bytes and back
-    is exact (docs/node-link.md), so the run is the same, and the twin spares the 4 %
-    of its time it took."""
+    """send(message) runs the node at once; recv() hands back its answer."""
 
-    def __init__(self, on_welcome, on_advance, window=None):
+    def __init__(self, on_welcome, on_advance):
         self.on_welcome = on_welcome
         self.on_advance = on_advance
         self.reply = b""
-        if window is not None:
-            self.send_window = lambda a: self._set(_as_unpacked(window(a)))
-
-    def _set(self, reply) -> None:
-        self.reply = reply
 
     def send(self, msg: bytes) -> int:
         kind = nodelink.message_type(msg)
@@ -44,6 +36,19 @@ class LocalLink:
         pass
 
 
+class LocalLegLink(LocalLink):
+    """A leg's link: a window goes as the message's contents (send_window), the answer
+    comes back the same way. Packing them to bytes and back is exact, so the run is the
+    same (tests/test_nodelink.py), and the twin spares the ~6 % of its time it took."""
+
+    def __init__(self, leg: LegProcess):
+        super().__init__(leg.on_welcome, leg.on_advance)
+        self.window = leg.window
+
+    def send_window(self, a: nodelink.AdvanceLegWindow) -> None:
+        self.reply = _as_unpacked(self.window(a))
+
+
 def _as_unpacked(d: nodelink.DoneLegWindow) -> nodelink.DoneLegWindow:
     """A DONE_LEG_WINDOW's contents in the types unpacking gives them."""
     return nodelink.DoneLegWindow(d.torque_nm, tuple(float(x) for x in d.q_ref_rad),
@@ -59,7 +64,7 @@ def loop(opts: RunOptions, progress=lambda t, total: None, unit=None) -> WorldLo
     links = {}
     for leg in range(1, 7):
         p = LegProcess(leg, opts)
-        links[leg] = (LocalLink(p.on_welcome, p.on_advance, p.window), 0)
+        links[leg] = (LocalLegLink(p), 0)
     return WorldLoop(opts, LocalLink(master.on_welcome, master.on_advance), links, progress)
 
 
