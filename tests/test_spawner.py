@@ -47,3 +47,38 @@ def test_every_process_leaves_its_import_list_the_forked_nodes_too(tmp_path):
     assert len(lists) == 10, [p.name for p in lists]
     files = importlog.read(str(log))
     assert any(f.endswith(os.path.join("firmware", "leg", "pd.py")) for f in files)
+
+
+def test_a_stopped_spawner_does_not_hold_the_launcher(tmp_path):
+    """The spawner reaps the nodes and reports their exits; stopped (kill -STOP), it
+    reports nothing. SIGTERM to the launcher still ends everything: the nodes are killed
+    outright and booked so, the spawner too, and no process is left."""
+    import signal
+    import time
+    from cluster_processes import all_eight, node_pids
+    sc = tmp_path / "long.toml"
+    sc.write_text("[scenario]\nduration_s = 60.0\n")
+    p = subprocess.Popen([sys.executable, "-m", "mrowa", "run", str(sc), "--json", "--no-progress"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120            # a hang guard, not a bound
+        while not all_eight(p.pid):
+            assert time.monotonic() < deadline and p.poll() is None, "the nodes never came up"
+            time.sleep(0.05)                         # a process's state: nothing to wait on
+        pids = node_pids(p.pid)
+        os.kill(pids["spawner"], signal.SIGSTOP)
+        p.send_signal(signal.SIGTERM)
+        out, err = p.communicate(timeout=300)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 143, err[-1500:]
+    assert "Traceback" not in err, err[-1500:]
+    for name, pid in pids.items():
+        if name == "world":
+            continue
+        try:
+            state = open(f"/proc/{pid}/stat", "rb").read().rsplit(b")", 1)[1].split()[0]
+        except OSError:
+            continue                                 # gone, reaped
+        assert state == b"Z", (name, state)          # ended, its reaper (init) not yet there

@@ -354,6 +354,7 @@ class Spawner:
         self.exits: dict[int, tuple[int, float]] = {}
         self.closed = False
         self.own_cpu_s: float | None = None      # its own, without the nodes it reaped
+        self.reap_by: float | None = None        # one deadline for all its nodes' last waits
         self._buf = b""
 
     def _pump(self, timeout: float | None) -> bool:
@@ -379,11 +380,21 @@ class Spawner:
                 self.own_cpu_s = float(f[1])
         return True
 
+    def stopped(self) -> bool:
+        """The spawner is stopped (kill -STOP, a debugger): it reports nothing until it
+        runs again, so nothing is waited for from it."""
+        try:
+            with open(f"/proc/{self.proc.pid}/stat", "rb") as f:
+                state = f.read().rsplit(b")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            return False
+        return state in (b"T", b"t")
+
     def until(self, done, timeout: float | None) -> bool:
         """Read the report until done() holds, it closed, or `timeout` passed."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while not done():
-            if self.closed:
+            if self.closed or (timeout != 0.0 and self.stopped()):
                 return False
             left = None if deadline is None else max(0.0, deadline - time.monotonic())
             if not self._pump(left) and left == 0.0:
@@ -394,6 +405,9 @@ class Spawner:
         if not self.closed:
             self.closed = True
             os.close(self.fd)
+
+
+REAP_WAIT_S = 10.0           # the longest the launcher waits for its forked nodes' last exits
 
 
 class SpawnedNode:
@@ -415,17 +429,25 @@ class SpawnedNode:
         return sp.pids.get(self.name, 0)
 
     def wait_for(self, timeout: float | None) -> bool:
-        """Its exit (True), or False if it still runs when `timeout` runs out."""
+        """Its exit (True), or False if it still runs when `timeout` runs out. Never
+        forever: the spawner that reaps it may be stopped or gone, and the launcher must
+        still end. "No timeout" shares one REAP_WAIT_S among all the spawner's nodes, and
+        a spawner that is stopped, or gone without a word of the node, ends the wait: the
+        node is killed outright (if it is there at all) and booked so."""
         if self.returncode is not None:
             return True
         pid, sp = self.pid, self.spawner
+        if timeout is None:
+            sp.reap_by = sp.reap_by or time.monotonic() + REAP_WAIT_S
+            timeout = max(0.0, sp.reap_by - time.monotonic())
+            final = True
+        else:
+            final = False
         if pid:
             sp.until(lambda: pid in sp.exits, timeout)
         if pid in sp.exits:
             self.returncode, _CPU[pid] = sp.exits[pid]
-        elif sp.closed or not pid:
-            # the spawner ended without a word of it (never forked, or killed itself):
-            # end it outright, if it is there at all
+        elif sp.closed or not pid or (final and (sp.stopped() or timeout == 0.0)):
             if pid:
                 _signal_pid(pid, signal.SIGKILL)
             self.returncode = -signal.SIGKILL if pid else 1
