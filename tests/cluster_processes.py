@@ -5,6 +5,7 @@ master and the six legs it forked, each named by its comm (mrowa/cluster/spawner
 from __future__ import annotations
 
 import subprocess
+import time
 from pathlib import Path
 
 
@@ -41,3 +42,12 @@ def node_pids(launcher_pid: int) -> dict[str, int]:
 def all_eight(launcher_pid: int) -> bool:
     """The world, the master and six legs are all there."""
     return len(set(node_pids(launcher_pid)) - {"spawner"}) == 8
+
+
+def wait_for(what: str, condition, timeout_s: float = 120.0) -> None:
+    """Poll `condition` (a process's state: there is no event to wait on) until it
+    holds; the timeout is a safety net that fails with a message, not a bound."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"never saw {what}"
+        time.sleep(0.02)

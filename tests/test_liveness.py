@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from cluster_processes import all_eight, children_of, node_pids
+from cluster_processes import all_eight, children_of, node_pids, wait_for
 from mrowa.bus import nodelink
 from mrowa.cluster.options import RunOptions
 from mrowa.firmware.protocol import host_frames as HF
@@ -80,15 +80,6 @@ def _run_under_way(launcher_pid: int):
     return check
 
 
-def _wait_for(what, condition, timeout_s=120.0):
-    """Poll `condition` (a process's state: there is no event to wait on) until it
-    holds; the timeout is a safety net that fails with a message, not a bound."""
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        assert time.monotonic() < deadline, f"never saw {what}"
-        time.sleep(0.02)
-
-
 @pytest.mark.parametrize("node", ["leg 3", "master", "world"])
 def test_a_stopped_node_is_named_every_process_ends_exit_1(tmp_path, node):
     """SIGSTOP mid-run: the world names a stopped leg or master, the launcher a stopped
@@ -100,9 +91,9 @@ def test_a_stopped_node_is_named_every_process_ends_exit_1(tmp_path, node):
                           "--deadline", "1", "--startup-deadline", "60"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        _wait_for("the world, the master and six legs", lambda: all_eight(p.pid))
+        wait_for("the world, the master and six legs", lambda: all_eight(p.pid))
         pid = _node_pid(p.pid, node)
-        _wait_for("the run under way", _run_under_way(p.pid))
+        wait_for("the run under way", _run_under_way(p.pid))
         os.kill(pid, signal.SIGSTOP)
         out, err = p.communicate(timeout=300)
     finally:

@@ -54,17 +54,14 @@ def test_a_stopped_spawner_does_not_hold_the_launcher(tmp_path):
     reports nothing. SIGTERM to the launcher still ends everything: the nodes are killed
     outright and booked so, the spawner too, and no process is left."""
     import signal
-    import time
-    from cluster_processes import all_eight, node_pids
+    from cluster_processes import all_eight, node_pids, wait_for
     sc = tmp_path / "long.toml"
     sc.write_text("[scenario]\nduration_s = 60.0\n")
     p = subprocess.Popen([sys.executable, "-m", "mrowa", "run", str(sc), "--json", "--no-progress"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 120            # a hang guard, not a bound
-        while not all_eight(p.pid):
-            assert time.monotonic() < deadline and p.poll() is None, "the nodes never came up"
-            time.sleep(0.05)                         # a process's state: nothing to wait on
+        wait_for("the world, the master and six legs", lambda: all_eight(p.pid) or p.poll() is not None)
+        assert p.poll() is None, p.stderr.read()[-1500:]
         pids = node_pids(p.pid)
         os.kill(pids["spawner"], signal.SIGSTOP)
         p.send_signal(signal.SIGTERM)
