@@ -79,3 +79,31 @@ def test_a_stopped_spawner_does_not_hold_the_launcher(tmp_path):
         except OSError:
             continue                                 # gone, reaped
         assert state == b"Z", (name, state)          # ended, its reaper (init) not yet there
+
+
+def test_bad_options_end_every_forked_node_with_exit_2_naming_the_key():
+    """The spawner reads the options once before its forks, as a warm-up only: with a
+    bad one it still forks every node, and each reads the options itself, says which key
+    is wrong and exits 2 (the launcher names them, docs/cluster.md)."""
+    import socket
+    cfg = os.memfd_create("run-options")
+    os.write(cfg, json.dumps({"seed": "eleven"}).encode())
+    links = {who: socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+             for who in ["master", *map(str, range(1, 7))]}
+    report_r, report_w = os.pipe()
+    fds = [cfg, report_w, *(b.fileno() for _a, b in links.values())]
+    p = subprocess.run([sys.executable, "-m", "mrowa.cluster.spawner", "--config-fd", str(cfg),
+                        "--report-fd", str(report_w), "--link-fds",
+                        ",".join(f"{who}={b.fileno()}" for who, (_a, b) in links.items())],
+                       pass_fds=fds, capture_output=True, text=True, timeout=600)
+    os.close(report_w)
+    with os.fdopen(report_r) as f:
+        report = f.read().splitlines()
+    assert p.returncode == 0, p.stderr[-1500:]
+    exits = [line.split() for line in report if line.startswith("exit ")]
+    assert len(exits) == 7 and all(code == "2" for _e, _pid, code, _cpu in exits), report
+    assert report[-1].startswith("done "), report
+    # seven processes write to one stderr: their lines may interleave
+    assert p.stderr.count("error: run options") == 7, p.stderr[-1500:]
+    assert p.stderr.count("key 'seed'") == 7, p.stderr[-1500:]
+    assert "Traceback" not in p.stderr, p.stderr[-1500:]

@@ -82,6 +82,20 @@ def _child(name: str, config_fd: int, link_fd: int, report_fd: int, others: list
             os._exit(code)
 
 
+def _warm(config_fd: int) -> None:
+    """What every node does first, done once before the forks: read the run options
+    (the schema's validator and its imports) and build the run's parts from them (the
+    scenario's files and the caches they fill). It saves each node ~60 ms of CPU.
+    Only a warm-up: each node still reads and checks the options itself, and reports
+    what is wrong with them (exit 2), so nothing here may end the spawner."""
+    from mrowa.cluster import runsetup
+    from mrowa.cluster.options import RunOptions
+    try:
+        runsetup.build(RunOptions.read_fd(config_fd))
+    except Exception:             # noqa: BLE001 -- the nodes report it, each in its words
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="mrowa.cluster.spawner")
     p.add_argument("--config-fd", type=int, required=True)
@@ -98,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         except OSError:
             pass                   # the launcher is gone: reap the nodes all the same
 
+    _warm(args.config_fd)
     children = set()
     for name, fd in links.items():
         os.environ["MROWA_NODE"] = name
