@@ -107,3 +107,36 @@ def test_bad_options_end_every_forked_node_with_exit_2_naming_the_key():
     assert p.stderr.count("error: run options") == 7, p.stderr[-1500:]
     assert p.stderr.count("key 'seed'") == 7, p.stderr[-1500:]
     assert "Traceback" not in p.stderr, p.stderr[-1500:]
+
+
+def test_each_forked_node_has_its_own_command_line_and_comm(tmp_path):
+    """ps, top and `pgrep -f leg_node` see each forked node by the command line an exec'd
+    node would have, not the spawner's; `pgrep mrowa-leg3` by its comm."""
+    import signal
+    from cluster_processes import all_eight, node_pids, wait_for
+    sc = tmp_path / "long.toml"
+    sc.write_text("[scenario]\nduration_s = 60.0\n")
+    p = subprocess.Popen([sys.executable, "-m", "mrowa", "run", str(sc), "--json", "--no-progress"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for("the world, the master and six legs", lambda: all_eight(p.pid) or p.poll() is not None)
+        assert p.poll() is None, p.stderr.read()[-1500:]
+        pids = node_pids(p.pid)
+        seen = {}
+        for name, pid in pids.items():
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                seen[name] = [a.decode() for a in f.read().replace(b"\0", b" ").split()]
+            with open(f"/proc/{pid}/comm") as f:
+                seen[name + " comm"] = f.read().strip()
+    finally:
+        p.send_signal(signal.SIGTERM)
+        p.communicate(timeout=300)
+    for leg in range(1, 7):
+        argv = seen[f"leg {leg}"]
+        assert argv[1:3] == ["-m", "mrowa.cluster.leg_node"], argv
+        assert argv[argv.index("--leg") + 1] == str(leg), argv
+        assert {"--config-fd", "--link-fd"} <= set(argv), argv
+        assert seen[f"leg {leg} comm"] == f"mrowa-leg{leg}"
+    assert seen["master"][1:3] == ["-m", "mrowa.cluster.master_node"], seen["master"]
+    assert seen["master comm"] == "mrowa-master"
+    assert "mrowa.cluster.spawner" in seen["spawner"], seen["spawner"]

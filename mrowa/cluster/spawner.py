@@ -6,9 +6,12 @@ memory, its own link to the world, its own pid in its HELLO.
 
 `python -m mrowa.cluster.spawner --config-fd N --report-fd R --link-fds master=FD,1=FD,...`
 (the launcher's descriptors, as it passes them to an exec'd node). Each node runs its
-own main with `--config-fd N --link-fd FD` (and `--leg K`), named `mrowa-master` or
-`mrowa-leg3` (its comm: `ps -o pid,comm`, `pgrep mrowa-leg3`) and with MROWA_NODE set
-to its name ("master", "leg 3"). On R the spawner reports, one line each:
+own main with `--config-fd N --link-fd FD` (and `--leg K`), with the command line an
+exec'd node would have (`python -m mrowa.cluster.leg_node --leg 3 ...`: ps, `pgrep -f
+leg_node`), named `mrowa-master` or `mrowa-leg3` (its comm: `ps -o pid,comm`, `pgrep
+mrowa-leg3`) and with MROWA_NODE set to its name ("master", "leg 3").
+
+On R the spawner reports, one line each:
 
     spawned NAME PID      when the node is forked (NAME "master" or "leg K")
     exit PID CODE CPU_S   when it is reaped: its exit code (negative: the signal that
@@ -28,6 +31,8 @@ import resource
 import signal
 import sys
 import traceback
+
+import setproctitle
 
 from mrowa.cluster import leg_node, master_node
 
@@ -51,11 +56,17 @@ def _links(text: str) -> dict[str, int]:
     return out
 
 
-def _node_main(name: str, config_fd: int, link_fd: int) -> int:
+def _node_argv(name: str, config_fd: int, link_fd: int) -> tuple[str, list[str]]:
+    """(module, arguments): the node's main as `python -m module arguments` would run it."""
     link = ["--config-fd", str(config_fd), "--link-fd", str(link_fd)]
     if name == "master":
-        return master_node.main(link)
-    return leg_node.main(["--leg", name.split()[1], *link])
+        return "mrowa.cluster.master_node", link
+    return "mrowa.cluster.leg_node", ["--leg", name.split()[1], *link]
+
+
+def _node_main(module: str, argv: list[str]) -> int:
+    main = master_node.main if module == "mrowa.cluster.master_node" else leg_node.main
+    return main(argv)
 
 
 def _child(name: str, config_fd: int, link_fd: int, report_fd: int, others: list[int]) -> None:
@@ -66,9 +77,13 @@ def _child(name: str, config_fd: int, link_fd: int, report_fd: int, others: list
         os.close(report_fd)
         for fd in others:
             os.close(fd)
+        module, argv = _node_argv(name, config_fd, link_fd)
+        # its command line as if exec'd (ps, top, `pgrep -f leg_node`), not the
+        # spawner's; then its comm, which setproctitle sets from the title
+        setproctitle.setproctitle(" ".join([sys.executable, "-m", module, *argv]))
         _set_comm("mrowa-" + name.replace(" ", ""))
         signal.signal(signal.SIGINT, signal.SIG_IGN)      # the launcher owns Ctrl-C
-        code = _node_main(name, config_fd, link_fd)
+        code = _node_main(module, argv)
     except SystemExit as e:                              # bad options: exit 2, said
         code = e.code if isinstance(e.code, int) else 1
     except BaseException:
