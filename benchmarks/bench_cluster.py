@@ -29,7 +29,9 @@ def _twin() -> dict:
     r = inprocess.run(RunOptions(duration_s=float(DURATION_S), coupling="tight"))
     return {"loop_rtf": r["sim_s"] / r["world_wall_s"],
             "rtf": r["sim_s"] / (time.perf_counter() - w0),
-            "cpu_ms_per_s": (time.process_time() - c0) / r["sim_s"] * 1000}
+            "cpu_ms_per_s": (time.process_time() - c0) / r["sim_s"] * 1000,
+            # the loop's: every node's code runs in the world's thread, in its phases
+            "loop_cpu_ms_per_s": r["world_loop_cpu_s"] / r["sim_s"] * 1000}
 
 
 def _run(coupling: str) -> dict:
@@ -67,6 +69,10 @@ def run() -> list[tuple]:
                 per.setdefault(node["name"], []).append(node["cpu_s"] / r["sim_s"] * 1000)
         for node, v in per.items():
             rows.append((f"{n}: CPU of {node}", med(v), "ms per sim s", "incl. its start-up"))
+        rows.append((f"{n}: CPU of all processes in the loop", med(_loop_cpu_ms_per_s(r) for r in rs),
+                     "ms per sim s", "start-ups excluded (nodes' loop_cpu_s)"))
+        rows.append((f"{n}: loop sync efficiency", med(r["loop_sync_efficiency"] for r in rs), "",
+                     f"Σ loop CPU s ÷ ({cores} cores × loop wall s)"))
         for phase in PHASES:
             rows.append((f"{n}: world's wall time: {phase}",
                          med(r["world_phase_us"][phase] for r in rs), "µs per ms", "mean"))
@@ -79,6 +85,8 @@ def run() -> list[tuple]:
                  "incl. start-up"))
     rows.append(("in-process twin (tight): CPU", med(t["cpu_ms_per_s"] for t in twins),
                  "ms per sim s", "the one process"))
+    rows.append(("in-process twin (tight): CPU in the loop", med(t["loop_cpu_ms_per_s"] for t in twins),
+                 "ms per sim s", "start-up excluded"))
     # ratios within each repeat (the same load), then their median
     wt = [w["loop_rtf"] / t["loop_rtf"] for w, t in zip(runs["windowed"], runs["tight"])]
     wi = [w["loop_rtf"] / i["loop_rtf"] for w, i in zip(runs["windowed"], twins)]
@@ -86,4 +94,17 @@ def run() -> list[tuple]:
                  "per repeat, median; required ≥ 2.5"))
     rows.append(("ratio: windowed ÷ in-process twin, loop RTF", med(wi), "×",
                  "per repeat, median; required ≥ 1.4, goal 2.8"))
+    # what the eight processes' loop spends on a simulated second against the twin's: on
+    # `cores` cores it can beat the twin by at most cores ÷ this, however well its
+    # processes' work overlaps (loop sync efficiency 1)
+    spent = [_loop_cpu_ms_per_s(w) / t["loop_cpu_ms_per_s"] for w, t in zip(runs["windowed"], twins)]
+    rows.append(("ratio: windowed's loop CPU ÷ the twin's, per sim s", med(spent), "×",
+                 "per repeat, median; all processes against the one"))
+    rows.append(("ceiling: windowed ÷ twin, loop RTF, no core ever idle", cores / med(spent), "×",
+                 f"{cores} cores ÷ the CPU ratio above"))
     return rows
+
+
+def _loop_cpu_ms_per_s(r: dict) -> float:
+    """All the run's processes' CPU in the world's loop per simulated second."""
+    return sum(node["loop_cpu_s"] for node in r["nodes"]) / r["sim_s"] * 1000

@@ -105,6 +105,18 @@ def test_summary_fields_and_ledger_invariant(short_walk):
     cpu = r["world_cpu_us"]
     assert set(cpu) == set(phases) and cpu["physics"] > 0
     assert all(0 <= cpu[k] <= phases[k] * 1.01 + 1.0 for k in phases), (cpu, phases)
+    # each process's CPU in the loop: the world's its phases', a node's its own less its
+    # start-up (its CPU at HELLO), the spawner's none; together no more than the cores
+    # could give over the loop
+    nodes = {n["name"]: n for n in r["nodes"]}
+    assert nodes["world"]["loop_cpu_s"] == pytest.approx(sum(cpu.values()) * r["sim_s"] / 1e-3 * 1e-6)
+    assert nodes["spawner"]["loop_cpu_s"] == 0.0
+    for name in ["master"] + [f"leg {i}" for i in range(1, 7)]:
+        n = nodes[name]
+        assert 0 < n["loop_cpu_s"] < n["cpu_s"], n
+    assert 0 < r["loop_sync_efficiency"] <= 1.0
+    assert r["loop_sync_efficiency"] == pytest.approx(
+        sum(n["loop_cpu_s"] for n in nodes.values()) / ((os.cpu_count() or 1) * r["world_wall_s"]))
 
 
 def test_flat_walk_distance_within_10_percent(tmp_path):

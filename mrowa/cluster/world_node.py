@@ -30,12 +30,13 @@ RESULT_PREFIX = "result "
 
 
 def greet(links: list[socket.socket], startup_s: float,
-          started: float) -> tuple[socket.socket, dict[int, tuple[socket.socket, int]]]:
+          started: float) -> tuple[socket.socket, dict[int, tuple[socket.socket, int]], int]:
     """Each node's HELLO on its link, links in the launcher's order (the master, then
     legs 1..6), all by `startup_s` after `started` (monotonic). A leg whose link closes
     before its HELLO (killed during start-up) is a dead leg from the start, pid 0, its
     link closed; the run goes on without it, as it would later. A master that does so,
-    and any node still silent at the deadline, is a NodeFailed: no run."""
+    and any node still silent at the deadline, is a NodeFailed: no run. Returns the
+    master's link, the legs' links and pids, and the master's pid."""
     legs: dict[int, tuple[socket.socket, int]] = {}
     master = None
     for k, conn in enumerate(links):
@@ -61,12 +62,28 @@ def greet(links: list[socket.socket], startup_s: float,
         if (hello.kind, hello.leg) != want:
             raise nodelink.LinkError(f"link {k}: unexpected HELLO {hello}")
         if k == 0:
-            master = conn
+            master, master_pid = conn, hello.pid
         else:
             legs[k] = (conn, hello.pid)
     if master is None or len(legs) != 6:
         raise nodelink.LinkError(f"expected the master and six legs on {len(links)} links")
-    return master, legs
+    return master, legs, master_pid
+
+
+def process_cpu_s(pid: int) -> float | None:
+    """A process's CPU time so far (user + system), from procfs: its scheduler's
+    nanoseconds on a CPU, else its clock ticks; None if it cannot be read."""
+    try:
+        with open(f"/proc/{pid}/schedstat") as f:
+            return int(f.read().split()[0]) * 1e-9
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def _accept(listener: socket.socket, timeout_s: float) -> socket.socket:
@@ -87,13 +104,19 @@ def _accept(listener: socket.socket, timeout_s: float) -> socket.socket:
 def run(opts: RunOptions, links: list[socket.socket], progress, truth=None,
         started: float | None = None) -> dict:
     try:
-        master, legs = greet(links, opts.startup_deadline_s,
-                             time.monotonic() if started is None else started)
+        master, legs, master_pid = greet(links, opts.startup_deadline_s,
+                                         time.monotonic() if started is None else started)
     except NodeFailed as e:
         for conn in links:
             conn.close()                   # the nodes that did say HELLO end with their link
         return liveness.failed_result(opts, [str(e)], [e.node] if e.hung else [])
-    return lockstep(opts, master, legs, progress, watch_parent=True, truth=truth)
+    # a node says HELLO once it is set up and then waits for WELCOME: its CPU now is its
+    # start-up's, and the rest of its CPU is the run's (the summary's nodes' loop_cpu_s)
+    pids = {"master": master_pid, **{f"leg {k}": pid for k, (_c, pid) in legs.items() if pid}}
+    startup = {name: process_cpu_s(pid) for name, pid in pids.items()}
+    result = lockstep(opts, master, legs, progress, watch_parent=True, truth=truth)
+    result["startup_cpu_s"] = {name: cpu for name, cpu in startup.items() if cpu is not None}
+    return result
 
 
 def main(argv: list[str] | None = None) -> int:

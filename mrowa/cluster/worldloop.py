@@ -793,6 +793,7 @@ class WorldLoop:
         q = self.quanta
         result["world_phase_us"] = {k: v / q * 1e6 if q else 0.0 for k, v in self.spent.items()}
         result["world_cpu_us"] = {k: v / q * 1e6 if q else 0.0 for k, v in self.cpu.items()}
+        result["world_loop_cpu_s"] = sum(self.cpu.values())
         result["coupling"] = self.setup.coupling
         result["window_ns"] = self.window
         result["unresponsive"] = [self.failed.node] if self.failed and self.failed.hung else []

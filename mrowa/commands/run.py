@@ -189,7 +189,9 @@ def run(args) -> int:
     result["startup_s"] = outcome.startup_s
     # the steady state: simulated time over the world's lockstep loop, start-up excluded
     result["loop_rtf"] = result["sim_s"] / result["world_wall_s"] if result["world_wall_s"] else 0.0
-    result["nodes"] = [{"name": e.name, "pid": e.pid, "exit": e.returncode, "cpu_s": e.cpu_s}
+    startup = result.pop("startup_cpu_s", {})
+    result["nodes"] = [{"name": e.name, "pid": e.pid, "exit": e.returncode, "cpu_s": e.cpu_s,
+                        "loop_cpu_s": _loop_cpu_s(e, startup, result)}
                        for e in outcome.exits]
     cpu = sum(e.cpu_s for e in outcome.exits)
     result["cpu_s"] = cpu
@@ -198,6 +200,12 @@ def run(args) -> int:
     cores = os.cpu_count() or 1
     ideal = cores * result["sim_s"] / cpu if cpu > 0 else 0.0
     result["sync_efficiency"] = result["rtf"] / ideal if ideal > 0 else None
+    # the same over the loop alone: how much of the cores' time in the world's loop the
+    # processes used (start-ups excluded); the rest the cores idled or ran others' work
+    loop = [n["loop_cpu_s"] for n in result["nodes"]]
+    wall = result.get("world_wall_s") or 0.0
+    result["loop_sync_efficiency"] = (sum(loop) / (cores * wall)
+                                      if wall > 0 and None not in loop else None)
     result["code"] = native.state.line()      # compiled or the Python source: the same run
     # a node found hung was killed by the launcher: its problem says so already
     hung = set(result.get("unresponsive", ()))
@@ -213,6 +221,19 @@ def run(args) -> int:
     if problems:
         raise CheckFailed("; ".join(problems))
     return 0
+
+
+def _loop_cpu_s(e, startup: dict[str, float], result: dict) -> float | None:
+    """A process's CPU in the world's loop: the world's own thread's (its phases), a
+    node's less its CPU at its HELLO, none of the spawner's (it only forks and reaps);
+    None where its start-up is not known (a node that never said HELLO)."""
+    if e.name == "world":
+        return result.get("world_loop_cpu_s")
+    if e.name == "spawner":
+        return 0.0
+    if e.name not in startup:
+        return None
+    return max(e.cpu_s - startup[e.name], 0.0)
 
 
 def print_summary(r: dict) -> None:
