@@ -1,5 +1,13 @@
 # The README's two commands: `make run` and `make test`. Both create .venv if needed.
-PYTHON ?= python3
+# .venv is made from the system's Python (/usr/bin/python3) when it is 3.11 or newer and
+# can make a venv, else from python3 on the PATH; `make PYTHON=...` chooses another. A
+# distribution builds its Python with profile-guided and link-time optimisation, a build
+# from source (pyenv's, by default) without: on this project's runs Debian's goes 1.3 to
+# 1.4 times as fast, the same runs bit for bit (docs/native.md, "The interpreter"). A
+# .venv made before keeps its interpreter until `make clean`.
+SYSTEM_PYTHON := /usr/bin/python3
+PYTHON ?= $(shell $(SYSTEM_PYTHON) -c 'import sys, ensurepip; sys.exit(sys.version_info < (3, 11))' \
+	>/dev/null 2>&1 && echo $(SYSTEM_PYTHON) || echo python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
