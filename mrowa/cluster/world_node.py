@@ -38,7 +38,7 @@ def greet(links: list[socket.socket], startup_s: float,
     and any node still silent at the deadline, is a NodeFailed: no run. Returns the
     master's link, the legs' links and pids, and the master's pid."""
     legs: dict[int, tuple[socket.socket, int]] = {}
-    master = None
+    master, master_pid = None, 0
     for k, conn in enumerate(links):
         name = "master" if k == 0 else f"leg {k}"
         try:
