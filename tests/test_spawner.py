@@ -49,11 +49,9 @@ def test_every_process_leaves_its_import_list_the_forked_nodes_too(tmp_path):
     assert any(f.endswith(os.path.join("firmware", "leg", "pd.py")) for f in files)
 
 
-def test_a_stopped_spawner_does_not_hold_the_launcher(tmp_path):
-    """The spawner reaps the nodes and reports their exits; stopped (kill -STOP), it
-    reports nothing. SIGTERM to the launcher still ends everything: the nodes are killed
-    outright and booked so, the spawner too, and no process is left."""
-    import signal
+def _running(tmp_path):
+    """A minute-long run, once the world, the master and the six legs are all up: its
+    launcher (Popen) and the processes' pids by name (tests/cluster_processes.py)."""
     from cluster_processes import all_eight, node_pids, wait_for
     sc = tmp_path / "long.toml"
     sc.write_text("[scenario]\nduration_s = 60.0\n")
@@ -62,7 +60,20 @@ def test_a_stopped_spawner_does_not_hold_the_launcher(tmp_path):
     try:
         wait_for("the world, the master and six legs", lambda: all_eight(p.pid) or p.poll() is not None)
         assert p.poll() is None, p.stderr.read()[-1500:]
-        pids = node_pids(p.pid)
+        return p, node_pids(p.pid)
+    except BaseException:
+        p.kill()
+        p.communicate()
+        raise
+
+
+def test_a_stopped_spawner_does_not_hold_the_launcher(tmp_path):
+    """The spawner reaps the nodes and reports their exits; stopped (kill -STOP), it
+    reports nothing. SIGTERM to the launcher still ends everything: the nodes are killed
+    outright and booked so, the spawner too, and no process is left."""
+    import signal
+    p, pids = _running(tmp_path)
+    try:
         os.kill(pids["spawner"], signal.SIGSTOP)
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=300)
@@ -113,15 +124,8 @@ def test_each_forked_node_has_its_own_command_line_and_comm(tmp_path):
     """ps, top and `pgrep -f leg_node` see each forked node by the command line an exec'd
     node would have, not the spawner's; `pgrep mrowa-leg3` by its comm."""
     import signal
-    from cluster_processes import all_eight, node_pids, wait_for
-    sc = tmp_path / "long.toml"
-    sc.write_text("[scenario]\nduration_s = 60.0\n")
-    p = subprocess.Popen([sys.executable, "-m", "mrowa", "run", str(sc), "--json", "--no-progress"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p, pids = _running(tmp_path)
     try:
-        wait_for("the world, the master and six legs", lambda: all_eight(p.pid) or p.poll() is not None)
-        assert p.poll() is None, p.stderr.read()[-1500:]
-        pids = node_pids(p.pid)
         seen = {}
         for name, pid in pids.items():
             with open(f"/proc/{pid}/cmdline", "rb") as f:
