@@ -432,3 +432,6 @@ def test_the_printed_summary_has_the_attitude_and_the_imus_ledger_rows(tmp_path)
     assert len(tilt) == 1 and "the IMU's attitude against the truth: roll/pitch RMS" in tilt[0], lines
     imu_rows = [x.split() for x in lines if x.split()[:1] == ["imu"]]
     assert [r[1] for r in imu_rows] == ["mosi", "miso"] and int(imu_rows[1][2]) > 0, lines
+    # the pace, with the share of the two cores the run used, over it and in the loop
+    pace = [x for x in lines if x.startswith("simulated ")]
+    assert len(pace) == 1 and "sync efficiency 0." in pace[0] and "in the loop 0." in pace[0], lines

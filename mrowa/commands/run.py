@@ -244,7 +244,8 @@ def print_summary(r: dict) -> None:
         return
     print(f"simulated {r['sim_s']:.3f} s in {r['wall_s']:.2f} s wall: real-time factor {r['rtf']:.2f} "
           f"(lockstep loop {r['loop_rtf']:.2f}, start-up to the first SPI frame {r['startup_s'] or 0:.2f} s, "
-          f"sync efficiency {r['sync_efficiency'] or 0:.2f})")
+          f"sync efficiency {r['sync_efficiency'] or 0:.2f}, in the loop "
+          f"{r.get('loop_sync_efficiency') or 0:.2f})")
     if r.get("code"):
         print(f"code: {r['code']}")
     phases = r.get("world_phase_us")
