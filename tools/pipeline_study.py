@@ -2,8 +2,8 @@
 window run while the world steps this one, emulated on the hosted in-process twin.
 
     python -m mrowa.tools.pipeline_study [--walks flat,turn] [--start-mm=-20,-10,0,10,20]
-                                         [--seeds 1,2] [--contact world|own] [--jobs N]
-                                         [--json]
+                                         [--seeds 1,2] [--contact predict|world|own]
+                                         [--jobs N] [--json]
 
 A prototype for a decision, not part of the emulator (docs/notes.md, "A pipelined
 window, emulated"). In a pipelined cluster the legs would compute window k+1 while the
@@ -13,8 +13,10 @@ world steps window k, so each side knows less:
   far the state it had assumed at the start of window k was from the world's there (the
   newest the world can give), against the load and the foot's clearance as of then,
   carried forward by their rates over the window between; the foot switch at the
-  window's start is the world's, a window old (`--contact world`), or the leg's own
-  prediction (`--contact own`);
+  window's start is the world's of then carried forward as the leg's own rule would
+  (`--contact predict`, the default: closed if the clearance now is under where the
+  switch then would change), the world's of then as it was (`--contact world`), or the
+  leg's own prediction (`--contact own`);
 - the master's queues for window k+1 are sent before its gait tick beside the physics of
   k, so it runs two windows ahead of the world instead of one.
 
@@ -40,10 +42,11 @@ from mrowa.commands.common import format_table, non_negative_int
 from mrowa.commands.experiment import parse_ints
 from mrowa.errors import InputError, OutputError
 from mrowa.tools.coupling_study import WALKS
+from mrowa.plant.joints import OPEN_M
 from mrowa.tools.course_matrix import ROW_FIELDS, parse_starts, summarise
 from mrowa.tools.experiments import sweep
 
-CONTACT = ("world", "own")
+CONTACT = ("world", "own", "predict")
 
 
 def _lagged_window(proc, a: nodelink.AdvanceLegWindow, t_state: int, assumed: dict,
@@ -62,13 +65,19 @@ def _lagged_window(proc, a: nodelink.AdvanceLegWindow, t_state: int, assumed: di
     clearance = (a.clearance_m + a.clearance_rate_m_s * lag_s
                  + sum(a.clearance_per_rad[k] * (q[k] - a.q_rad[k]) for k in range(3)))
     load = [a.load_nm[k] + a.load_rate_nm_s[k] * lag_s for k in range(3)]
-    switch = a.foot_contact if contact == "world" else j.contact()
+    if contact == "world":
+        switch = a.foot_contact
+    elif contact == "own":
+        switch = j.contact()
+    else:                   # "predict": the world's switch then, carried to now as a leg would
+        at = max(a.clearance_m, 0.0) + OPEN_M if a.foot_contact else min(a.clearance_m, 0.0)
+        switch = clearance <= at
     assumed[t0] = (q, qd)
     return proc.window(dataclasses.replace(a, q_rad=q, qd_rad_s=qd, foot_contact=switch,
                                            clearance_m=clearance, load_nm=load))
 
 
-def install(lp, contact: str = "world", lag: bool = True) -> None:
+def install(lp, contact: str = "predict", lag: bool = True) -> None:
     """Make the hosted twin's loop `lp` (host/twin.py) run as a pipelined cluster would;
     with lag False only the legs' inputs go through the emulation, unchanged (the plain
     run bit for bit: tests/test_pipeline_study.py)."""
@@ -115,7 +124,7 @@ def pipelined_point(params: dict) -> dict:
                                           duration_s=params.get("duration_s")))
         if lp.load is None:
             raise InputError("the pipelined window emulates windowed coupling; the walk is tight")
-        install(lp, params.get("contact", "world"), bool(params.get("lag", 1)))
+        install(lp, params.get("contact", "predict"), bool(params.get("lag", 1)))
         hosted = finish(lp.run())
         r = {**hosted.result, **hosted.summary}
     return {k: r.get(k) for k in ROW_FIELDS}
@@ -129,9 +138,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="the course's starts, mm, as tools/course_matrix.py (default -20,-10,0,10,20; "
                         "'' for none)")
     p.add_argument("--seeds", default="1,2", help="run seeds (default 1,2)")
-    p.add_argument("--contact", choices=CONTACT, default="world",
-                   help="the foot switch at a window's start: the world's, a window old "
-                        "(default), or the leg's own prediction")
+    p.add_argument("--contact", choices=CONTACT, default="predict",
+                   help="the foot switch at a window's start: the world's of a window before "
+                        "carried forward by the clearance (predict, the default), as it was "
+                        "(world), or the leg's own prediction (own)")
     p.add_argument("--jobs", type=non_negative_int, default=0, help="worker processes (0: one per CPU)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     args = p.parse_args(argv)
