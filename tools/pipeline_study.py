@@ -41,8 +41,8 @@ from mrowa.bus import nodelink
 from mrowa.commands.common import format_table, non_negative_int
 from mrowa.commands.experiment import parse_ints
 from mrowa.errors import InputError, OutputError
-from mrowa.tools.coupling_study import WALKS
 from mrowa.plant.joints import OPEN_M
+from mrowa.tools.coupling_study import WALKS
 from mrowa.tools.course_matrix import ROW_FIELDS, parse_starts, summarise
 from mrowa.tools.experiments import sweep
 
