@@ -35,8 +35,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from mrowa.bus import nodelink
 from mrowa.commands.common import format_table, non_negative_int
 from mrowa.commands.experiment import parse_ints
@@ -78,36 +76,26 @@ def _lagged_window(proc, a: nodelink.AdvanceLegWindow, t_state: int, assumed: di
 
 
 def install(lp, contact: str = "predict", lag: bool = True) -> None:
-    """Make the hosted twin's loop `lp` (host/twin.py) run as a pipelined cluster would;
-    with lag False only the legs' inputs go through the emulation, unchanged (the plain
-    run bit for bit: tests/test_pipeline_study.py)."""
-    from mrowa.cluster.inprocess import _as_unpacked
+    """Make the hosted twin's loop `lp` (host/twin.py) run as a pipelined cluster would:
+    its legs' window inputs a window old, each leg's window started from them by
+    _lagged_window. With lag False the inputs are the world's now and the run is the
+    plain run bit for bit (tests/test_pipeline_study.py)."""
     if lag:
         lp._master_horizon = lambda t1: min(t1 + 2 * lp.window - lp.quantum, lp.end_ns)
-    last: dict = {}
-    assumed = {i: {} for i in lp.legs}
+    now_inputs = lp._leg_window_inputs
+    state: dict = {}
 
-    def send_legs(t0: int, t1: int) -> None:
-        world, load = lp.world, lp.load
-        q, qd, switch = world.current_arrays()
-        clearance, per_rad, body_rate = world.foot_clearance()
-        if not lp.predict_contact:
-            per_rad, body_rate = np.zeros((6, 3)), np.zeros(6)
-        now = (t0, q.tolist(), qd.tolist(), switch.tolist(), load.inertia.tolist(),
-               load.torque.tolist(), load.rate.tolist(), clearance.tolist(), per_rad.tolist(),
-               body_rate.tolist())
-        t_state, *rows = last.get("state", now) if lag else now
-        last["state"] = now
-        for i, leg in lp.legs.items():
-            if not leg.alive:
-                continue
-            a = nodelink.AdvanceLegWindow(t1, *(r[i - 1] for r in rows), leg.inbox)
-            leg.waiting, leg.pending, leg.inbox = leg.pending, [], []
-            leg.sock.reply = _as_unpacked(_lagged_window(leg.sock.window.__self__, a, t_state,
-                                                         assumed[i], contact))
-        lp._lap("advance")
+    def older_inputs(t0: int) -> list[tuple]:
+        now = (t0, now_inputs(t0))
+        state["t"], inputs = state.get("last", now) if lag else now
+        state["last"] = now
+        return inputs
 
-    lp._send_legs = send_legs
+    lp._leg_window_inputs = older_inputs
+    for i, leg in lp.legs.items():
+        proc, assumed = leg.sock.window.__self__, {}
+        leg.sock.window = (lambda a, proc=proc, assumed=assumed:
+                           _lagged_window(proc, a, state["t"], assumed, contact))
 
 
 def pipelined_point(params: dict) -> dict:

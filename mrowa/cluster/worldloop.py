@@ -504,31 +504,38 @@ class WorldLoop:
             self.queues[t_end] = dm.transfers
         return dm.uart
 
-    def _send_legs(self, t0: int, t1: int) -> None:
-        world = self.world
+    def _leg_window_inputs(self, t0: int) -> list[tuple]:
+        """What each leg's window starts from, the world's now (windowed coupling): per
+        leg, in order 1..6, the fields of its ADVANCE_LEG_WINDOW between the window's end
+        and its frames, as Python numbers (each array converted at once). A study may
+        hand older ones (tools/pipeline_study.py)."""
+        world, load = self.world, self.load
         q, qd, contact = world.current_arrays()
-        q_rows, qd_rows = q.tolist(), qd.tolist()
-        load = self.load
-        if load is not None:
-            clearance, per_rad, body_rate = world.foot_clearance()
-            if not self.predict_contact:
-                per_rad, body_rate = np.zeros((6, 3)), np.zeros(6)
-            # Python numbers, each array converted at once
-            rows = (load.inertia.tolist(), load.torque.tolist(), load.rate.tolist(),
-                    clearance.tolist(), per_rad.tolist(), body_rate.tolist(), contact.tolist())
+        clearance, per_rad, body_rate = world.foot_clearance()
+        if not self.predict_contact:
+            per_rad, body_rate = np.zeros((6, 3)), np.zeros(6)
+        return list(zip(q.tolist(), qd.tolist(), contact.tolist(), load.inertia.tolist(),
+                        load.torque.tolist(), load.rate.tolist(), clearance.tolist(),
+                        per_rad.tolist(), body_rate.tolist()))
+
+    def _send_legs(self, t0: int, t1: int) -> None:
+        windowed = self.load is not None
+        if windowed:
+            inputs = self._leg_window_inputs(t0)
+        else:
+            q, qd, contact = self.world.current_arrays()
+            q_rows, qd_rows = q.tolist(), qd.tolist()
         for i, leg in self.legs.items():
             if not leg.alive:
                 continue
-            if load is None:
+            if windowed:
+                a = nodelink.AdvanceLegWindow(t1, *inputs[i - 1], leg.inbox)
+                # in-process (the twin), the window goes as it is, not packed
+                msg = None if hasattr(leg.sock, "send_window") else nodelink.pack_advance_leg_window(a)
+            else:
                 msg = nodelink.pack_advance_leg_fast(
                     t1, q_rows[i - 1], qd_rows[i - 1], contact[i - 1],
                     [(t, f) for _take, t, f in leg.inbox])
-            else:
-                inertia, torque, rate, clear, per, body, touch = (r[i - 1] for r in rows)
-                a = nodelink.AdvanceLegWindow(t1, q_rows[i - 1], qd_rows[i - 1], touch, inertia,
-                                              torque, rate, clear, per, body, leg.inbox)
-                # in-process (the twin), the window goes as it is, not packed
-                msg = None if hasattr(leg.sock, "send_window") else nodelink.pack_advance_leg_window(a)
             leg.waiting, leg.pending, leg.inbox = leg.pending, [], []
             if msg is None:
                 leg.sock.send_window(a)
