@@ -383,12 +383,8 @@ class Spawner:
     def stopped(self) -> bool:
         """The spawner is stopped (kill -STOP, a debugger): it reports nothing until it
         runs again, so nothing is waited for from it."""
-        try:
-            with open(f"/proc/{self.proc.pid}/stat", "rb") as f:
-                state = f.read().rsplit(b")", 1)[1].split()[0]
-        except (OSError, IndexError):
-            return False
-        return state in (b"T", b"t")
+        fields = liveness.proc_stat(self.proc.pid)
+        return bool(fields) and fields[0] in ("T", "t")
 
     def until(self, done, timeout: float | None) -> bool:
         """Read the report until done() holds, it closed, or `timeout` passed."""

@@ -99,3 +99,13 @@ def failed_result(opts, problems: list[str], unresponsive: list[str]) -> dict:
             "crc": opts.crc or sc.bus.crc, "ber": opts.ber or 0.0, "sim_s": 0.0,
             "world_wall_s": 0.0, "problems": list(problems), "unresponsive": list(unresponsive),
             "dead_legs": [], "files": {}, "digest": None}
+
+
+def proc_stat(pid: int) -> list[str] | None:
+    """/proc/PID/stat's fields after the command name (the state first: "T" stopped), or
+    None if it cannot be read (the process is gone, or there is no procfs)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None

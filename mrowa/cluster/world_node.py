@@ -78,11 +78,10 @@ def process_cpu_s(pid: int) -> float | None:
             return int(f.read().split()[0]) * 1e-9
     except (OSError, ValueError, IndexError):
         pass
+    fields = liveness.proc_stat(pid)
     try:
-        with open(f"/proc/{pid}/stat") as f:
-            fields = f.read().rsplit(")", 1)[1].split()
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError):
+    except (TypeError, ValueError, IndexError):
         return None
 
 
