@@ -12,12 +12,17 @@ One window [t0, t1), phase by phase (WorldLoop.window_step; docs/node-link.md):
 2. exchange: ADVANCE to every leg and, a window ahead of the legs, to the master for
    its due quantum, with the UART wire every quantum; the DONEs back.
 3. verdicts: the legs' verdicts on their frames booked, a dead leg reported.
-4. physics, quantum by quantum: each transfer is completed (bus: MISO from the legs' data
-   registers as they were when its queue was taken, the IMU's answer, ledger, digest,
-   traces) once the physics has reached its time on the timestep grid; then MuJoCo steps
-   with the legs' torques, the IMU's truth is flushed, and (sampling) the ground truth
-   is taken at the gait ticks.
+4. physics, quantum by quantum: MuJoCo steps with the legs' torques, and (sampling) the
+   ground truth is taken at the gait ticks.
 5. pacing: progress, --realtime, and a launcher that has gone away.
+
+The bus's side of a window's physics trails it (_complete_bus): once the next window's
+ADVANCEs are out, so that it runs beside the legs' ticks, each transfer is completed
+(MISO from the legs' data registers as they were when its queue was taken, the IMU's
+answer, ledger, digest, traces) at the point where the physics reached its time on the
+timestep grid, and the IMU's truth is flushed after each quantum, each reading the truth
+only as far as the physics had written it then. Nothing it computes feeds the physics or
+the legs; the master's next ADVANCE, which carries its MISO frames, waits for it.
 """
 
 from __future__ import annotations
@@ -268,6 +273,7 @@ class WorldLoop:
         self.queues: dict[int, list[tuple[int, int, bytes]]] = {}
         self.in_flight: list[tuple[int, object]] = []  # (queue boundary, TransferResult)
         self.first_frame = True
+        self.bus_behind: tuple[int, int] | None = None   # the physics window whose bus trails
 
         self.stats = Stats()
         self.problems: list[str] = []
@@ -297,6 +303,7 @@ class WorldLoop:
                 while self.t < self.end_ns:
                     if not self.window_step():
                         break
+                self._complete_bus()
                 self._complete_in_flight(math.inf)
                 # the MISO frames the idle master has not been shown yet: a last, empty
                 # quantum lets it judge them (no gait tick falls in it)
@@ -305,6 +312,8 @@ class WorldLoop:
                     self._recv_master(self.t, count=False)
             except NodeFailed as e:
                 # a node the run cannot wait for: the run ends here, the books as they are
+                # (the bus as far as the physics went)
+                self._complete_bus()
                 self.failed = e
                 self.problems.append(str(e))
         except BaseException:
@@ -372,6 +381,28 @@ class WorldLoop:
                 t_x = x.end_ns + (IMU_GAP_NS if cs == IMU_CS else FRAME_GAP_NS)
         self._lap("bus")
 
+    def _complete_bus(self) -> None:
+        """The bus's side of the last window's physics, as the physics went: at each
+        quantum's start the transfers it has reached are completed, and after each quantum
+        the IMU catches up with the truth, each seeing only the truth written by then
+        (module docstring)."""
+        if self.bus_behind is None:
+            return
+        t0, t1 = self.bus_behind
+        self.bus_behind = None
+        q, truth, imu = self.quantum, self.world.imu_truth, self.imu
+        try:
+            for c in range(t0, t1, q):
+                if self.in_flight:
+                    truth.horizon_ns = c
+                    self._complete_in_flight(c)
+                if imu is not None:
+                    truth.horizon_ns = c + q
+                    imu.flush(c + q)
+        finally:
+            truth.horizon_ns = None
+        self._lap("bus")
+
     def _complete_in_flight(self, physics_ns: float) -> None:
         """Complete, in order, the transfers whose time on the timestep grid the physics
         has reached: the IMU answers from the truth up to then, each leg drives the data
@@ -403,6 +434,7 @@ class WorldLoop:
         a boundary in the next window) is taken after the physics, which the master's
         gait tick thus overlaps (_finish_master)."""
         self._send_legs(t0, t1)
+        self._complete_bus()                  # the last window's, beside the legs' ticks
         self._recv_legs(t0, t1)
         return self._run_master(until, overlap=True)
 
@@ -468,6 +500,7 @@ class WorldLoop:
             raise NodeFailed.closed("master", self.t) from None
 
     def _send_master(self, t_end: int, uart: bool = True) -> None:
+        self._complete_bus()                  # its MISO frames first
         self._master_send(nodelink.pack_advance_master(
             nodelink.AdvanceMaster(t_end, self.master_inbox, self.uart_rx if uart else b"")))
         self.master_waiting, self.master_pending, self.master_inbox = self.master_pending, [], []
@@ -635,14 +668,11 @@ class WorldLoop:
             if leg.alive:
                 torque[:, i - 1] = leg.torque
         load = self.load
+        self._complete_bus()                  # a no-op (done beside the legs): never two behind
+        self.bus_behind = (t0, t1)
         for k in range(n):
             c = t0 + k * q
-            if self.in_flight:
-                self._complete_in_flight(c)
-                self._lap("bus")
             world.step_arrays(torque[k])
-            if self.imu is not None:
-                self.imu.flush(c + q)
             if load is not None and (load.every_quantum or k == n - 1):
                 load.sample(world)
             self._lap("physics")

@@ -26,6 +26,9 @@ class TruthLog:
         self.values = np.zeros((2 * capacity, CHANNELS))
         self.count = 0                      # records appended so far
         self._latest_ns = 0                 # the last record's time (a Python int: read every timestep)
+        # a reader behind the physics (the world's bus trails it by a window) sets the
+        # physics' time as it was then: records from it on are not yet written for it
+        self.horizon_ns: int | None = None
 
     def append(self, t_ns: int, accel_m_s2, gyro_rad_s, magn_tesla) -> None:
         if self.count and t_ns <= self._latest_ns:
@@ -59,10 +62,13 @@ class TruthLog:
         return self._latest_ns
 
     def at(self, times_ns: np.ndarray) -> np.ndarray:
-        """(k, 9): the latest record at or before each time (sorted, within the ring)."""
+        """(k, 9): the latest record at or before each time (sorted, within the ring), and
+        before the horizon if one is set."""
         w = self._window()
         ts = self.t_ns[w]
         idx = np.searchsorted(ts, times_ns, side="right") - 1
+        if self.horizon_ns is not None:
+            idx = np.minimum(idx, np.searchsorted(ts, self.horizon_ns, side="left") - 1)
         if len(idx) and idx[0] < 0:
             raise LookupError(f"truth at {int(times_ns[0])} ns is older than the ring "
                               f"({int(ts[0]) if len(ts) else None} ns)")
