@@ -252,7 +252,11 @@ class World:
         self._leg_dofs = dofs
         self._m_diag = (m.M_rowadr + m.M_rownnz - 1)[dofs]
         self._armature = m.dof_armature[dofs].copy()
-        self._jac = np.zeros((3, m.nv))
+        # the feet's site Jacobians, one (3, nv) block per leg, filled in place; each
+        # leg's own three columns of the vertical row, and the body's six
+        self._foot_jacs = np.zeros((LEGS, 3, m.nv))
+        self._foot_jac_blocks = [(self._foot_jacs[i], int(site)) for i, site in enumerate(self._foot_sites)]
+        self._own_columns = _FREE_QVEL + 3 * np.arange(LEGS)[:, None] + np.arange(JOINTS)
         self._q = np.zeros((LEGS, JOINTS))
         self._qd = np.zeros((LEGS, JOINTS))
         self._contact = np.zeros(LEGS, dtype=bool)
@@ -367,14 +371,15 @@ class World:
         feet = d.site_xpos[self._foot_sites] * 1e3
         clearance = (feet[:, 2] - self.params.foot_radius_mm
                      - self.terrain.height_mm(feet[:, 0], feet[:, 1])) * 1e-3
-        jac = self._jac
-        grad = np.empty((LEGS, JOINTS))
-        body_rate = np.empty(LEGS)
-        body_qvel = d.qvel[:_FREE_QVEL]
-        for i, site in enumerate(self._foot_sites):
-            mujoco.mj_jacSite(m, d, jac, None, int(site))
-            grad[i] = jac[2, _FREE_QVEL + 3 * i:_FREE_QVEL + 3 * i + 3]
-            body_rate[i] = jac[2, :_FREE_QVEL] @ body_qvel
+        jacs = self._foot_jacs
+        for block, site in self._foot_jac_blocks:
+            mujoco.mj_jacSite(m, d, block, None, site)
+        grad = jacs[np.arange(LEGS)[:, None], 2, self._own_columns]
+        # the body's share, Σ_j J[2, j]·qvel[j] over the free joint's six, summed in order
+        # (as floats: a BLAS dot's order is the library's)
+        body_qvel = d.qvel[:_FREE_QVEL].tolist()
+        body_rate = np.array([sum(j * v for j, v in zip(row, body_qvel))
+                              for row in jacs[:, 2, :_FREE_QVEL].tolist()])
         return clearance, grad, body_rate
 
     def step(self, drives: list[LegDrive]) -> list[LegMechanicalState]:
