@@ -29,7 +29,25 @@ def test_the_pipelined_walk_is_another_run_and_walks(contact):
     assert lagged["distance_m"] > 0.03                  # it set off
 
 
-@pytest.mark.parametrize("argv, named", [(["--walks", "course"], "--walks"),
+def test_the_lockstep_rule_keeps_the_windows_near_a_touchdown_out_of_the_pipeline():
+    """--lockstep-mm: a window that starts with a foot near the ground and its switch
+    open, or with a switch changing, runs as the plain run would; the rest are pipelined.
+    A wider zone keeps more windows out; the run is neither the plain one nor the fully
+    pipelined one."""
+    walk = {"walk": "flat", "seed": 1, "duration_s": 3.0}
+    plain = pipeline_study.pipelined_point({**walk, "lag": 0})
+    every = pipeline_study.pipelined_point(walk)
+    near = pipeline_study.pipelined_point({**walk, "lockstep_mm": 5.0})
+    wide = pipeline_study.pipelined_point({**walk, "lockstep_mm": 50.0})
+    assert every["pipelined_share"] > 0.99
+    assert 0.0 < wide["pipelined_share"] < near["pipelined_share"] < 1.0
+    assert len({plain["digest"], every["digest"], near["digest"]}) == 3
+    assert near["problems"] == [] and near["falls"] == 0 and near["distance_m"] > 0.03
+
+
+@pytest.mark.parametrize("argv, named", [(["--lockstep-mm", "-1"], "--lockstep-mm"),
+                                         (["--lockstep-mm", "nan"], "--lockstep-mm"),
+(["--walks", "course"], "--walks"),
                                          (["--walks", "flat,hop"], "--walks"),
                                          (["--seeds", "x"], "--seeds"),
                                          (["--start-mm", "900"], "--start-mm"),
