@@ -255,7 +255,8 @@ class World:
         # the feet's site Jacobians, one (3, nv) block per leg, filled in place; each
         # leg's own three columns of the vertical row, and the body's six
         self._foot_jacs = np.zeros((LEGS, 3, m.nv))
-        self._foot_jac_blocks = [(self._foot_jacs[i], int(site)) for i, site in enumerate(self._foot_sites)]
+        self._foot_jac_blocks = [(self._foot_jacs[i], int(site))
+                                 for i, site in enumerate(self._foot_sites)]
         self._own_columns = _FREE_QVEL + 3 * np.arange(LEGS)[:, None] + np.arange(JOINTS)
         self._q = np.zeros((LEGS, JOINTS))
         self._qd = np.zeros((LEGS, JOINTS))

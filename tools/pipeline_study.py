@@ -78,7 +78,8 @@ def _lagged_window(proc, a: nodelink.AdvanceLegWindow, t_state: int, assumed: di
                                            clearance_m=clearance, load_nm=load))
 
 
-def near_contact(procs: list, t0: int, t_state: int, inputs: list[tuple], lockstep_m: float) -> bool:
+def near_contact(procs: list, t0: int, t_state: int, inputs: list[tuple],
+                 lockstep_m: float) -> bool:
     """The lockstep rule: at the start of a window t0, some foot is near a change of its
     switch, as the world could tell before stepping the window before: with the world's
     state of t_state (a window earlier) and each leg's own joints now (which its DONE
