@@ -4,13 +4,25 @@
 # distribution builds its Python with profile-guided and link-time optimisation, a build
 # from source (pyenv's, by default) without: on this project's runs Debian's goes 1.3 to
 # 1.4 times as fast, the same runs bit for bit (docs/native.md, "The interpreter"). A
-# .venv made before keeps its interpreter until `make clean`.
+# .venv made before keeps its interpreter until `make clean`, and make says so.
 SYSTEM_PYTHON := /usr/bin/python3
 PYTHON ?= $(shell $(SYSTEM_PYTHON) -c 'import sys, ensurepip; sys.exit(sys.version_info < (3, 11))' \
 	>/dev/null 2>&1 && echo $(SYSTEM_PYTHON) || echo python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+
+# a .venv made from another interpreter than $(PYTHON) is kept (it may hold packages of
+# the user's own): a note says which, and how to make it again
+ifneq ($(filter-out clean,$(or $(MAKECMDGOALS),run)),)
+VENV_PYTHON := $(shell test -x $(BIN)/python && $(BIN)/python -c 'import sys; print(sys._base_executable)' 2>/dev/null)
+WANT_PYTHON := $(shell $(PYTHON) -c 'import sys; print(sys.executable)' 2>/dev/null)
+ifneq ($(VENV_PYTHON),)
+ifneq ($(shell test "$(VENV_PYTHON)" -ef "$(WANT_PYTHON)" && echo same),same)
+$(info note: $(VENV) runs $(VENV_PYTHON), not $(or $(WANT_PYTHON),$(PYTHON)): `make clean` and make again to make it from the latter (docs/native.md, "The interpreter"))
+endif
+endif
+endif
 
 .PHONY: run test test-slow test-all bench figures mutation native clean
 

@@ -63,3 +63,35 @@ def test_the_subpackages_are_the_checkouts_files_from_any_folder(cwd, tmp_path):
     init, pd = r.stdout.split()
     assert Path(init) == ROOT / "mrowa" / "__init__.py"
     assert Path(pd) == ROOT / "firmware" / "leg" / "pd.py"
+
+
+@pytest.mark.parametrize("same", [False, True])
+def test_make_says_when_the_venv_runs_another_interpreter(tmp_path, same):
+    """A .venv made before is kept, whatever made it; make names its interpreter when it
+    is not the one make would choose now (and says nothing for `make clean`)."""
+    if shutil.which("make") is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("make is not installed")
+        pytest.skip("MAKE IS NOT INSTALLED, so the Makefile was not tried")
+    shutil.copy2(ROOT / "Makefile", tmp_path / "Makefile")
+    (tmp_path / "pyproject.toml").write_text("")
+    for d in ("mrowa", "firmware", "bus", "plant", "host", "tools"):
+        (tmp_path / d).mkdir()
+    base = sys._base_executable
+    fake = tmp_path / ".venv" / "bin" / "python"
+    fake.parent.mkdir(parents=True)
+    # the venv's interpreter, as make asks it for its base interpreter
+    fake.write_text(f"#!/bin/sh\nexec {sys.executable} \"$@\"\n" if same else
+                    "#!/bin/sh\necho /opt/another/python3.11\n")
+    fake.chmod(0o755)
+
+    def make(*goals):
+        return subprocess.run(["make", "-n", f"PYTHON={base}", *goals], cwd=tmp_path,
+                              capture_output=True, text=True).stdout
+    for goals in [("test",), ()]:
+        out = make(*goals)
+        if same:
+            assert "note:" not in out
+        else:
+            assert f"note: .venv runs /opt/another/python3.11, not {base}" in out
+    assert "note:" not in make("clean")
