@@ -103,6 +103,10 @@ class SpiWire:
         self.busy_until = 0
         self._digest = hashlib.sha256()
         self._unwritten: list[TransferResult] = []   # in order, waiting for verdicts
+        # a transfer goes to the traces as soon as its verdicts are in, unless the caller
+        # writes them at a point of its own choosing (write_resolved): the world does,
+        # beside the legs' ticks, rather than when the master's verdicts arrive
+        self.write_at_once = True
 
     def attach(self, cs: int, slave: Slave) -> None:
         if not 0 <= cs < CS_COUNT:
@@ -298,6 +302,11 @@ class SpiWire:
         return book
 
     def _write_resolved(self) -> None:
+        if self.write_at_once:
+            self.write_resolved()
+
+    def write_resolved(self) -> None:
+        """The transfers whose verdicts are all in (and all before them), to the traces."""
         q = self._unwritten
         while q and q[0].pending == 0:
             r = q.pop(0)
@@ -307,6 +316,7 @@ class SpiWire:
     def finish(self) -> str:
         """End of a run: close the tracers, check the ledger invariant (LedgerError if
         the books do not add up) and return the digest."""
+        self.write_resolved()
         for tr in self.tracers:
             tr.close()
         self.tracers = []

@@ -57,13 +57,15 @@ class BusInPlace(WorldLoop):
         self.bus_behind = None               # done already
 
 
-def _run(cls, opts):
+def _run(cls, opts, raw=False):
     unit = inprocess.build(opts)
     master = inprocess.MasterNode(unit)
     links = {leg: (inprocess.LocalLegLink(inprocess.LegProcess(leg, opts)), 0)
              for leg in range(1, 7)}
     r = cls(opts, inprocess.LocalLink(master.on_welcome, master.on_advance), links,
             lambda t, total: None).run()
+    if raw:
+        return r
     # as text: NaN (no map after 2 s) is then equal to itself
     return json.dumps({k: v for k, v in r.items() if k not in WALL}, sort_keys=True, default=str)
 
@@ -80,3 +82,22 @@ def test_the_bus_trailing_the_physics_is_the_bus_in_place_bit_for_bit(coupling):
     assert r["imu"]["bursts"] > 100 and r["attitude_ticks"] > 0
     assert r["ledger"]["totals"]["corrupted_rejected"] > 0
     assert trailing == in_place
+
+
+def test_the_frame_log_written_beside_the_legs_has_every_transfer_in_order(tmp_path):
+    """The world writes a window's resolved transfers to the traces with its trailing bus
+    (and the rest at the end), not as the master's verdicts arrive: the same frames.jsonl
+    as the bus in the physics' loop writing each at once, one line per transfer."""
+    files = {}
+    for cls in (WorldLoop, BusInPlace):
+        out = tmp_path / cls.__name__
+        out.mkdir()
+        r = _run(cls, RunOptions(seed=5, ber=1e-3, duration_s=1.0, out_dir=str(out)), raw=True)
+        files[cls] = (out / "frames.jsonl").read_bytes()
+    lines = files[WorldLoop].decode().splitlines()
+    ledger = r["ledger"]
+    assert len(lines) == (sum(leg["miso"]["frames"] for leg in ledger["legs"])
+                          + ledger["imu"]["miso"]["frames"])
+    times = [json.loads(line)["t_ns"] for line in lines]
+    assert times == sorted(times) and times[-1] > 900_000_000
+    assert files[WorldLoop] == files[BusInPlace]

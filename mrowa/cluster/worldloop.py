@@ -242,6 +242,7 @@ class WorldLoop:
                             tracers=tuple(self.traces), cs_modes=runsetup.CS_MODES)
         for i, leg in self.legs.items():
             self.wire.attach(i - 1, leg)
+        self.wire.write_at_once = False       # _complete_bus writes the traces
         self.imu = setup.imu(self.world, self.wire)   # the localisation module on CS6, if fitted
         welcome = nodelink.pack_welcome(q)
         master_link.send(welcome)
@@ -401,6 +402,7 @@ class WorldLoop:
                     imu.flush(c + q)
         finally:
             truth.horizon_ns = None
+        self.wire.write_resolved()            # and the transfers whose verdicts came since
         self._lap("bus")
 
     def _complete_in_flight(self, physics_ns: float) -> None:
@@ -791,6 +793,8 @@ class WorldLoop:
         """The traces closed, each renamed to its name once whole; the files written."""
         from mrowa.bus.trace import FrameLog, PcapWriter
         from mrowa.errors import OutputError
+        if self.output_error is None:
+            self.wire.write_resolved()        # what the verdicts since the last window resolved
         files = {}
         for tr in self.traces:
             if self.output_error is not None:
