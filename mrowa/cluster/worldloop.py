@@ -19,10 +19,11 @@ One window [t0, t1), phase by phase (WorldLoop.window_step; docs/node-link.md):
 The bus's side of a window's physics trails it (_complete_bus): once the next window's
 ADVANCEs are out, so that it runs beside the legs' ticks, each transfer is completed
 (MISO from the legs' data registers as they were when its queue was taken, the IMU's
-answer, ledger, digest, traces) at the point where the physics reached its time on the
-timestep grid, and the IMU's truth is flushed after each quantum, each reading the truth
-only as far as the physics had written it then. Nothing it computes feeds the physics or
-the legs; the master's next ADVANCE, which carries its MISO frames, waits for it.
+answer, ledger, digest) at the point where the physics reached its time on the timestep
+grid, and the IMU's truth is flushed after each quantum, each reading the truth only as
+far as the physics had written it then; then the transfers whose verdicts are all in go
+to the traces. Nothing it computes feeds the physics or the legs; the master's next
+ADVANCE, which carries its MISO frames, waits for it.
 """
 
 from __future__ import annotations
