@@ -101,3 +101,22 @@ def test_the_frame_log_written_beside_the_legs_has_every_transfer_in_order(tmp_p
     times = [json.loads(line)["t_ns"] for line in lines]
     assert times == sorted(times) and times[-1] > 900_000_000
     assert files[WorldLoop] == files[BusInPlace]
+
+
+def test_the_loops_wall_time_leaves_out_the_files_written_at_the_end(tmp_path, monkeypatch):
+    """world_wall_s, and with it the loop RTF, is the loop's: the ground truth and the
+    plots that --out writes once the loop is over are not in it."""
+    import time
+
+    from mrowa.cluster.runsetup import RunSetup
+    began = []
+    write_outputs = RunSetup.write_outputs
+
+    def timed(self, *args, **kwargs):
+        began.append(time.monotonic())
+        return write_outputs(self, *args, **kwargs)
+    monkeypatch.setattr(RunSetup, "write_outputs", timed)
+    lp = inprocess.loop(RunOptions(duration_s=0.5, out_dir=str(tmp_path)))
+    r = lp.run()
+    assert len(began) == 1 and r["files"]
+    assert 0 < r["world_wall_s"] <= began[0] - lp.wall0

@@ -7,7 +7,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -110,7 +109,7 @@ class RunSetup:
         return out
 
     def summary(self, world, wire, ledger, stats, t_ns: int, problems: list[str],
-                commanded, legs, wall0: float, imu=None, events=None,
+                commanded, legs, loop_wall_s: float, imu=None, events=None,
                 traces: dict[str, str] | None = None, write: bool = True) -> dict:
         """The run's summary; with --out (and `write`: no output has failed yet) the
         ground truth and the plots written, `traces` (the traces closed whole) listed
@@ -169,7 +168,7 @@ class RunSetup:
             "ber": self.opts.ber or 0.0,
             "quantum_ns": sc.cluster.quantum_ns,
             "sim_s": t_ns / 1e9,
-            "world_wall_s": time.monotonic() - wall0,
+            "world_wall_s": loop_wall_s,
             "distance_m": math.hypot(*d_body) / 1000.0,
             "displacement_mm": [float(d_body[0]), float(d_body[1])],
             "commanded_distance_m": math.hypot(cx, cy) / 1000.0,

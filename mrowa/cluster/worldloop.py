@@ -811,6 +811,8 @@ class WorldLoop:
         return files
 
     def _summary(self) -> dict:
+        # the loop's wall time: not the books, the traces' closing or the files written now
+        loop_wall_s = time.monotonic() - self.wall0
         # frames still in flight when the run ended never got a verdict: book them as lost
         for d in self.master_waiting + self.master_pending:
             d.resolve(False, "run ended")
@@ -821,7 +823,7 @@ class WorldLoop:
         self.wire.finish()                 # checks the ledger invariant
         self.progress(self.t, self.end_ns)
         result = self.setup.summary(self.world, self.wire, self.ledger, self.stats, self.t,
-                                    self.problems, self.commanded, self.legs, self.wall0, self.imu,
+                                    self.problems, self.commanded, self.legs, loop_wall_s, self.imu,
                                     events=self._events(), traces=traces,
                                     write=self.output_error is None)
         self.output_error = self.output_error or self.setup.output_error
