@@ -58,12 +58,7 @@ class BusInPlace(WorldLoop):
 
 
 def _run(cls, opts, raw=False):
-    unit = inprocess.build(opts)
-    master = inprocess.MasterNode(unit)
-    links = {leg: (inprocess.LocalLegLink(inprocess.LegProcess(leg, opts)), 0)
-             for leg in range(1, 7)}
-    r = cls(opts, inprocess.LocalLink(master.on_welcome, master.on_advance), links,
-            lambda t, total: None).run()
+    r = inprocess.loop(opts, loop_class=cls).run()
     if raw:
         return r
     # as text: NaN (no map after 2 s) is then equal to itself

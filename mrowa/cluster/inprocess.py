@@ -56,16 +56,18 @@ def _as_unpacked(d: nodelink.DoneLegWindow) -> nodelink.DoneLegWindow:
                                   [(int(t), bytes(m)) for t, m in d.registers])
 
 
-def loop(opts: RunOptions, progress=lambda t, total: None, unit=None) -> WorldLoop:
+def loop(opts: RunOptions, progress=lambda t, total: None, unit=None,
+         loop_class: type[WorldLoop] = WorldLoop) -> WorldLoop:
     """The run, set up and not yet run: `.run()` gives the summary, and `.stats` keeps
     what was sampled on the way (the ground truth and joint angles at the gait ticks).
-    `unit`: the master's central unit, built from `opts` by the caller (to watch it)."""
+    `unit`: the master's central unit, built from `opts` by the caller (to watch it);
+    `loop_class`: the world's loop, or a variant of it (tests/test_worldloop.py)."""
     master = MasterNode(unit if unit is not None else build(opts))
     links = {}
     for leg in range(1, 7):
         p = LegProcess(leg, opts)
         links[leg] = (LocalLegLink(p), 0)
-    return WorldLoop(opts, LocalLink(master.on_welcome, master.on_advance), links, progress)
+    return loop_class(opts, LocalLink(master.on_welcome, master.on_advance), links, progress)
 
 
 def run(opts: RunOptions, progress=lambda t, total: None) -> dict:
