@@ -29,12 +29,29 @@ VCD_NAME = "bus.vcd"
 PCAP_NAME = "bus.pcap"
 
 
-class FrameLog:
+class _StreamTrace:
+    """A trace written to its temporary name and committed whole (the module docstring)."""
+
+    def __init__(self, path: str | Path, encoding: str | None):
+        self.path = Path(path)
+        self.f = StreamFile(self.path, encoding=encoding)
+
+    @property
+    def error(self) -> str | None:
+        return self.f.error
+
+    def abort(self) -> None:
+        self.f.abort()
+
+    def close(self) -> None:
+        self.f.commit()
+
+
+class FrameLog(_StreamTrace):
     """One JSON object per transfer."""
 
     def __init__(self, path: str | Path, decode: bool = True):
-        self.path = Path(path)
-        self.f = StreamFile(self.path, encoding="utf-8")
+        super().__init__(path, "utf-8")
         self.decode = decode
         self._imu = ImuWords()
 
@@ -55,16 +72,6 @@ class FrameLog:
         if self.decode:
             obj["decoded"] = self._imu.decode(r) if r.cs == IMU_CS else _decode(r, wire)
         self.f.write(json.dumps(obj, separators=(",", ":")) + "\n")
-
-    @property
-    def error(self) -> str | None:
-        return self.f.error
-
-    def abort(self) -> None:
-        self.f.abort()
-
-    def close(self) -> None:
-        self.f.commit()
 
 
 def _decode(r: TransferResult, wire) -> dict:
@@ -123,14 +130,13 @@ class ImuWords:
         return {"answers": self.pending, "word": f"{word:04x}"}
 
 
-class VcdWriter:
+class VcdWriter(_StreamTrace):
     """Streams value changes; transfers arrive in time order (the wire enforces it)."""
 
     SIGNALS = ("SCLK", "MOSI", "MISO") + tuple(f"CS{c}" for c in range(CS_COUNT))
 
     def __init__(self, path: str | Path):
-        self.path = Path(path)
-        self.f = StreamFile(self.path, encoding="ascii")
+        super().__init__(path, "ascii")
         self.ids = {name: chr(33 + i) for i, name in enumerate(self.SIGNALS)}
         self.f.write("$date MROWA bus trace $end\n$version mrowa bus.trace $end\n"
                      "$timescale 1ns $end\n$scope module spi $end\n")
@@ -154,13 +160,6 @@ class VcdWriter:
         self.t = t
         self.level.update(changes)
         self.f.write("\n".join(out) + "\n")
-
-    @property
-    def error(self) -> str | None:
-        return self.f.error
-
-    def abort(self) -> None:
-        self.f.abort()
 
     def write(self, r: TransferResult, wire) -> None:
         n = len(r.miso)
@@ -200,10 +199,10 @@ class VcdWriter:
     def close(self) -> None:
         if not self.f.closed:
             self.f.write(f"#{self.t + 1}\n")
-        self.f.commit()
+        super().close()
 
 
-class PcapWriter:
+class PcapWriter(_StreamTrace):
     """The transfers as a pcap file (docs/protocol.md P9.4), for Wireshark and tshark
     with the dissector in bus/wireshark/mrowa.lua: one record per chip-select period,
     stamped with its start in nanoseconds, link-layer type USER0 (147), each record a
@@ -216,17 +215,9 @@ class PcapWriter:
     HEADER = struct.Struct(">BBBBHHI")   # version, cs, leg, crc id, len mosi, len miso, end − start ns
 
     def __init__(self, path: str | Path, crc_name: str):
-        self.path = Path(path)
-        self.f = StreamFile(self.path, encoding=None)
+        super().__init__(path, None)
         self.crc_id = pcap_crc_id(crc_name)
         self.f.write(struct.pack("<IHHiIII", self.MAGIC_NS, 2, 4, 0, 0, 65535, self.LINKTYPE_USER0))
-
-    @property
-    def error(self) -> str | None:
-        return self.f.error
-
-    def abort(self) -> None:
-        self.f.abort()
 
     def write(self, r: TransferResult, wire) -> None:
         if self.f.closed:
@@ -237,9 +228,6 @@ class PcapWriter:
                                 min(r.end_ns - r.t_ns, 0xFFFFFFFF)) + mosi + r.miso
         sec, ns = divmod(r.t_ns, 1_000_000_000)
         self.f.write(struct.pack("<IIII", sec, ns, len(body), len(body)) + body)
-
-    def close(self) -> None:
-        self.f.commit()
 
 
 def pcap_crc_id(name: str) -> int:
